@@ -1,0 +1,1 @@
+//! Belief math (in progress).

@@ -1,0 +1,214 @@
+//! Diagnostics as data: a stable code, a message, labelled spans and a help
+//! line. Stages (syntax, check, cell loading) produce them; they become text
+//! only at the edge, through [`render`], so tests compare plain data or
+//! colourless renderings.
+
+use crate::syntax::Span;
+use std::fmt;
+
+/// How bad a diagnostic is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Severity {
+    /// The task cannot run.
+    Error,
+    /// The task can run, but something is probably not what was meant.
+    Warning,
+}
+
+/// A labelled span of a diagnostic.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Label {
+    /// Where.
+    pub span: Span,
+    /// What is there.
+    pub text: String,
+    /// The primary label marks the error itself; the others give context.
+    pub primary: bool,
+}
+
+/// One diagnostic about one source file.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Diagnostic {
+    /// A stable code, for example `sigmatask::check::unknown_part`.
+    pub code: &'static str,
+    /// One sentence, lower case, no final period.
+    pub message: String,
+    /// Error or warning.
+    pub severity: Severity,
+    /// The primary label first, then any secondary ones.
+    pub labels: Vec<Label>,
+    /// What to do about it.
+    pub help: Option<String>,
+}
+
+impl Diagnostic {
+    /// An error with a code and a message, and no label yet.
+    ///
+    /// ```
+    /// use sigmatask::diagnostic::Diagnostic;
+    /// use sigmatask::syntax::Span;
+    /// let d = Diagnostic::error("sigmatask::check::unknown_part", "unknown part `obj3`")
+    ///     .with_label(Span::new(10, 14), "not declared")
+    ///     .with_help("declare it with `part obj3 = box(…)`");
+    /// assert_eq!(d.labels.len(), 1);
+    /// assert!(d.labels[0].primary);
+    /// ```
+    pub fn error(code: &'static str, message: impl Into<String>) -> Diagnostic {
+        Diagnostic {
+            code,
+            message: message.into(),
+            severity: Severity::Error,
+            labels: Vec::new(),
+            help: None,
+        }
+    }
+
+    /// The same diagnostic as a warning.
+    pub fn warning(mut self) -> Diagnostic {
+        self.severity = Severity::Warning;
+        self
+    }
+
+    /// Adds a label; the first label added is the primary one.
+    pub fn with_label(mut self, span: Span, text: impl Into<String>) -> Diagnostic {
+        let primary = self.labels.is_empty();
+        self.labels.push(Label {
+            span,
+            text: text.into(),
+            primary,
+        });
+        self
+    }
+
+    /// Adds a help line.
+    pub fn with_help(mut self, help: impl Into<String>) -> Diagnostic {
+        self.help = Some(help.into());
+        self
+    }
+
+    /// The primary span, if the diagnostic has any label.
+    pub fn primary_span(&self) -> Option<Span> {
+        self.labels.iter().find(|l| l.primary).map(|l| l.span)
+    }
+
+    /// True for errors.
+    pub fn is_error(&self) -> bool {
+        self.severity == Severity::Error
+    }
+}
+
+impl fmt::Display for Diagnostic {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.message)
+    }
+}
+
+/// A diagnostic bound to its source text, in the form miette renders.
+struct Bound<'a> {
+    diagnostic: &'a Diagnostic,
+    source: miette::NamedSource<String>,
+}
+
+impl fmt::Debug for Bound<'_> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        fmt::Debug::fmt(self.diagnostic, f)
+    }
+}
+
+impl fmt::Display for Bound<'_> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        fmt::Display::fmt(self.diagnostic, f)
+    }
+}
+
+impl std::error::Error for Bound<'_> {}
+
+impl miette::Diagnostic for Bound<'_> {
+    fn code<'b>(&'b self) -> Option<Box<dyn fmt::Display + 'b>> {
+        Some(Box::new(self.diagnostic.code))
+    }
+
+    fn severity(&self) -> Option<miette::Severity> {
+        Some(match self.diagnostic.severity {
+            Severity::Error => miette::Severity::Error,
+            Severity::Warning => miette::Severity::Warning,
+        })
+    }
+
+    fn help<'b>(&'b self) -> Option<Box<dyn fmt::Display + 'b>> {
+        self.diagnostic
+            .help
+            .as_ref()
+            .map(|h| Box::new(h) as Box<dyn fmt::Display>)
+    }
+
+    fn source_code(&self) -> Option<&dyn miette::SourceCode> {
+        Some(&self.source)
+    }
+
+    fn labels(&self) -> Option<Box<dyn Iterator<Item = miette::LabeledSpan> + '_>> {
+        let source_len = self.source.inner().len();
+        Some(Box::new(self.diagnostic.labels.iter().map(move |label| {
+            // A span past the end (an error at end of input) is clamped so
+            // that miette can still point at the last line.
+            let start = label.span.start.min(source_len);
+            let end = label.span.end.min(source_len);
+            let span = Span::new(start, end);
+            if label.primary {
+                miette::LabeledSpan::new_primary_with_span(Some(label.text.clone()), span)
+            } else {
+                miette::LabeledSpan::new_with_span(Some(label.text.clone()), span)
+            }
+        })))
+    }
+}
+
+/// How to draw diagnostics.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Style {
+    /// Unicode art without colour: stable, for files, pipes and snapshots.
+    Plain,
+    /// Colours for a terminal.
+    Colour,
+}
+
+/// Renders diagnostics about one source file the way rustc does: code,
+/// message, the source lines with labelled spans, and the help line.
+///
+/// ```
+/// use sigmatask::diagnostic::{render, Diagnostic, Style};
+/// use sigmatask::syntax::Span;
+/// let source = "task t\nrelease obj9\n";
+/// let d = Diagnostic::error("sigmatask::check::unknown_part", "unknown part `obj9`")
+///     .with_label(Span::new(15, 19), "not declared");
+/// let text = render(&[d], "t.task", source, Style::Plain, 80);
+/// assert!(text.contains("sigmatask::check::unknown_part"));
+/// assert!(text.contains("not declared"));
+/// ```
+pub fn render(
+    diagnostics: &[Diagnostic],
+    source_name: &str,
+    source: &str,
+    style: Style,
+    width: usize,
+) -> String {
+    let theme = match style {
+        Style::Plain => miette::GraphicalTheme::unicode_nocolor(),
+        Style::Colour => miette::GraphicalTheme::unicode(),
+    };
+    let handler = miette::GraphicalReportHandler::new_themed(theme)
+        .with_width(width)
+        .with_links(false);
+    let mut out = String::new();
+    for diagnostic in diagnostics {
+        let bound = Bound {
+            diagnostic,
+            source: miette::NamedSource::new(source_name, source.to_string()),
+        };
+        if handler.render_report(&mut out, &bound).is_err() {
+            // Rendering into a String cannot fail; keep the message anyway.
+            out.push_str(&format!("{}: {}\n", diagnostic.code, diagnostic.message));
+        }
+    }
+    out
+}

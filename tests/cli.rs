@@ -1,0 +1,50 @@
+//! The command line, run as a user runs it.
+
+use std::process::Command;
+
+fn sigmatask(args: &[&str]) -> (i32, String, String) {
+    let output = Command::new(env!("CARGO_BIN_EXE_sigmatask"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("the binary runs");
+    (
+        output.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&output.stdout).into_owned(),
+        String::from_utf8_lossy(&output.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn check_accepts_the_shipped_tasks() {
+    let (code, stdout, _) = sigmatask(&["check", "tasks/single_pin.task", "tasks/double_pin.task"]);
+    assert_eq!(code, 0, "{stdout}");
+    assert!(
+        stdout.contains("checked 2 files: 0 errors, 0 warnings"),
+        "{stdout}"
+    );
+}
+
+#[test]
+fn check_reports_errors_with_exit_status_1() {
+    let (code, stdout, _) = sigmatask(&["check", "tests/data/check/err/0039_five_mistakes.task"]);
+    assert_eq!(code, 1);
+    assert!(
+        stdout.contains("sigmatask::check::unknown_camera"),
+        "{stdout}"
+    );
+    assert!(
+        stdout.contains("checked 1 file: 5 errors, 0 warnings"),
+        "{stdout}"
+    );
+}
+
+#[test]
+fn a_missing_file_is_exit_status_2_with_a_message() {
+    let (code, stdout, stderr) =
+        sigmatask(&["check", "no/such/file.task", "tasks/single_pin.task"]);
+    assert_eq!(code, 2);
+    assert!(stderr.contains("cannot read no/such/file.task"), "{stderr}");
+    assert!(stdout.contains("1 file unreadable"), "{stdout}");
+    assert!(!stderr.contains("panicked"));
+}
