@@ -4,19 +4,35 @@
 //! tracks the uncertainty of every part's pose through every step.
 //!
 //! The pipeline: text → [`syntax`] (AST with spans) → [`check`] (typed
-//! [`check::Task`], every error at once) → executor (beliefs of [`belief`]
-//! threaded through each step, against a cell).
+//! [`check::Task`], every error at once) → [`exec`] (beliefs of [`belief`]
+//! threaded through each step, against a [`cell::Cell`]) → [`exec::Trace`].
 //!
 //! ```
+//! use nalgebra::{Isometry3, Matrix3};
+//! use sigmatask::cell::{scripted::ScriptedCell, Observation};
+//! use sigmatask::exec::{run, ExecConfig, RunOutcome};
+//!
 //! let source = "\
 //! task demo
 //! part obj1 = box(20 mm, 50 mm, 110 mm) fixed
 //! locate obj1 via camera
+//! expect obj1 after locate: sigma(x) <= 3 mm
 //! ";
+//! // Parse and check: every error at once, or a typed task.
 //! let compiled = sigmatask::compile(source, None);
 //! assert!(compiled.diagnostics.is_empty());
 //! let task = compiled.task.expect("the task checks");
-//! assert_eq!(task.steps[0].verb(), "locate");
+//!
+//! // Run it against a cell: here one that replays a camera's pose estimate.
+//! let estimate = Observation::Pose {
+//!     camera_from_part: Isometry3::translation(0.0, 0.0, 1.0),
+//!     cov_rot: Matrix3::identity() * 1e-6,
+//!     cov_trans: Matrix3::identity() * 1e-6,
+//! };
+//! let mut cell = ScriptedCell::new().with_observation("obj1", estimate);
+//! let trace = run(&task, &compiled.cell, &mut cell, &ExecConfig::default()).unwrap();
+//! assert_eq!(trace.outcome, RunOutcome::Succeeded);
+//! assert!(trace.steps[0].parts["obj1"].sigma_part_frame.x_m < 3e-3);
 //! ```
 
 #![forbid(unsafe_code)]
@@ -26,6 +42,7 @@ pub mod belief;
 pub mod cell;
 pub mod check;
 pub mod diagnostic;
+pub mod exec;
 pub mod suggest;
 pub mod syntax;
 
@@ -43,11 +60,26 @@ pub struct Compiled {
     pub cell: cell::CellDescription,
 }
 
+/// What the checker needs of a cell description.
+pub fn cell_facts(cell: &cell::CellDescription) -> check::CellFacts {
+    check::CellFacts {
+        name: cell.name.clone(),
+        cameras: cell.cameras.iter().map(|c| c.name.clone()).collect(),
+        gripper_max_opening: cell.gripper.max_opening_m,
+    }
+}
+
 /// Parses and checks a task. `task_path` is where the source came from: a
 /// `cell "PATH"` statement is read relative to its folder (or to the current
 /// folder when `None`). Without a `cell` statement the task is checked
 /// against the built-in simulated cell.
 pub fn compile(source: &str, task_path: Option<&Path>) -> Compiled {
+    compile_in(source, task_path, None)
+}
+
+/// Like [`compile`], but against the cell description at `cell_path`
+/// (`run --cell`), whatever the task's `cell` statement says.
+pub fn compile_in(source: &str, task_path: Option<&Path>, cell_path: Option<&Path>) -> Compiled {
     let parsed = syntax::parse(source);
     let mut diagnostics = parsed.diagnostics;
     let mut cell = cell::CellDescription::builtin();
@@ -55,7 +87,16 @@ pub fn compile(source: &str, task_path: Option<&Path>) -> Compiled {
         syntax::ast::StatementKind::Cell { path, path_span } => Some((path.clone(), *path_span)),
         _ => None,
     });
-    if let Some((path, span)) = cell_statement {
+    if let Some(path) = cell_path {
+        match cell::CellDescription::load(path) {
+            Ok(loaded) => cell = loaded,
+            Err(error) => diagnostics.push(
+                diagnostic::Diagnostic::error(check::codes::cell_file, error.to_string())
+                    .with_label(syntax::Span::new(0, 0), "the cell given with --cell")
+                    .with_help("see tasks/cells/ for examples"),
+            ),
+        }
+    } else if let Some((path, span)) = cell_statement {
         let folder = task_path
             .and_then(Path::parent)
             .unwrap_or_else(|| Path::new(""));
@@ -70,7 +111,7 @@ pub fn compile(source: &str, task_path: Option<&Path>) -> Compiled {
             ),
         }
     }
-    let checked = check::check(&parsed.file, source, &cell.facts());
+    let checked = check::check(&parsed.file, source, &cell_facts(&cell));
     diagnostics.extend(checked.diagnostics);
     diagnostics.sort_by_key(|d| d.primary_span().map_or(0, |s| s.start));
     let task = if diagnostics.iter().any(diagnostic::Diagnostic::is_error) {

@@ -3,9 +3,11 @@
 #![forbid(unsafe_code)]
 
 use clap::{Parser, Subcommand};
-use sigmatask::diagnostic::{self, Style};
+use rayon::prelude::*;
+use sigmatask::diagnostic::{self, Diagnostic, Style};
+use sigmatask::exec::{ExecConfig, RunOutcome, Trace};
 use std::io::IsTerminal;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 #[derive(Parser)]
@@ -30,22 +32,253 @@ enum Command {
         #[arg(required = true)]
         files: Vec<PathBuf>,
     },
+    /// Run a task in its cell and print the step table and expectations.
+    ///
+    /// Exit status: 0 when every step and expectation passes, 1 when a step
+    /// or an expectation fails, 2 on bad input.
+    Run {
+        /// The task file.
+        file: PathBuf,
+        /// A cell description to run in, instead of the task's own.
+        #[arg(long)]
+        cell: Option<PathBuf>,
+        /// The seed of every random draw of the run.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Write the whole trace as JSON here.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
+    /// Run every task's expectations over seeded runs.
+    ///
+    /// Prints one line per expectation with its pass count, then
+    /// `N passed, M failed`. An expectation passes when it holds in every
+    /// run, or in the share of runs its `in P% of runs` asks for.
+    Test {
+        /// Task files or folders (searched for `*.task`).
+        #[arg(default_value = "tests/data/exec")]
+        paths: Vec<PathBuf>,
+        /// Runs per task.
+        #[arg(long, default_value_t = 10)]
+        runs: u64,
+        /// The seed of the first run; run i uses seed + i.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
         Command::Check { files } => check(&files),
+        Command::Run {
+            file,
+            cell,
+            seed,
+            json,
+        } => run(&file, cell.as_deref(), seed, json.as_deref()),
+        Command::Test { paths, runs, seed } => test(&paths, runs, seed),
+    }
+}
+
+fn style() -> Style {
+    if std::io::stdout().is_terminal() {
+        Style::Colour
+    } else {
+        Style::Plain
+    }
+}
+
+const WIDTH: usize = 100;
+
+/// A task ready to run: its source, its checked form and its cell.
+struct Prepared {
+    source: String,
+    compiled: sigmatask::Compiled,
+}
+
+/// Reads, compiles and preflights a task; prints the diagnostics and
+/// returns `None` when it cannot run.
+fn prepare(file: &Path, cell: Option<&Path>) -> Result<Prepared, ExitCode> {
+    let source = std::fs::read_to_string(file).map_err(|error| {
+        eprintln!("error: cannot read {}: {error}", file.display());
+        ExitCode::from(2)
+    })?;
+    let compiled = sigmatask::compile_in(&source, Some(file), cell);
+    let mut diagnostics: Vec<Diagnostic> = compiled.diagnostics.clone();
+    if let Some(task) = &compiled.task {
+        diagnostics.extend(sigmatask::exec::preflight(task));
+    }
+    if diagnostics.iter().any(Diagnostic::is_error) {
+        print!(
+            "{}",
+            diagnostic::render(
+                &diagnostics,
+                &file.display().to_string(),
+                &source,
+                style(),
+                WIDTH
+            )
+        );
+        return Err(ExitCode::from(2));
+    }
+    Ok(Prepared { source, compiled })
+}
+
+fn run_once(prepared: &Prepared, seed: u64) -> Result<Trace, String> {
+    let task = prepared
+        .compiled
+        .task
+        .as_ref()
+        .ok_or("the task did not check")?;
+    let mut cell =
+        sigmatask::cell::open(&prepared.compiled.cell, seed).map_err(|e| e.to_string())?;
+    let config = ExecConfig {
+        seed,
+        ..ExecConfig::default()
+    };
+    sigmatask::exec::run(task, &prepared.compiled.cell, &mut cell, &config)
+        .map_err(|e| e.to_string())
+}
+
+fn run(file: &Path, cell: Option<&Path>, seed: u64, json: Option<&Path>) -> ExitCode {
+    let prepared = match prepare(file, cell) {
+        Ok(p) => p,
+        Err(code) => return code,
+    };
+    let _ = &prepared.source;
+    let trace = match run_once(&prepared, seed) {
+        Ok(trace) => trace,
+        Err(message) => {
+            eprintln!("error: {message}");
+            return ExitCode::from(2);
+        }
+    };
+    print!("{}", trace.table());
+    if let Some(path) = json
+        && let Err(error) = std::fs::write(path, trace.to_json())
+    {
+        eprintln!("error: cannot write {}: {error}", path.display());
+        return ExitCode::from(2);
+    }
+    let verdict = match trace.outcome {
+        RunOutcome::Succeeded => "succeeded",
+        RunOutcome::ExpectationFailed => "an expectation failed",
+        RunOutcome::StepFailed => "a step failed",
+    };
+    println!(
+        "\n{}: {verdict} (seed {seed}, cell {})",
+        trace.task, trace.cell
+    );
+    if trace.outcome == RunOutcome::Succeeded {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    }
+}
+
+/// Every `*.task` under the paths, sorted.
+fn task_files(paths: &[PathBuf]) -> Vec<PathBuf> {
+    fn walk(path: &Path, out: &mut Vec<PathBuf>) {
+        if path.is_dir() {
+            let mut entries: Vec<PathBuf> = std::fs::read_dir(path)
+                .map(|d| d.flatten().map(|e| e.path()).collect())
+                .unwrap_or_default();
+            entries.sort();
+            for entry in entries {
+                walk(&entry, out);
+            }
+        } else if path.extension().is_some_and(|e| e == "task") {
+            out.push(path.to_path_buf());
+        }
+    }
+    let mut out = Vec::new();
+    for path in paths {
+        if path.is_file() {
+            out.push(path.clone());
+        } else {
+            walk(path, &mut out);
+        }
+    }
+    out
+}
+
+fn test(paths: &[PathBuf], runs: u64, seed: u64) -> ExitCode {
+    let files = task_files(paths);
+    if files.is_empty() {
+        eprintln!("error: no task files under {paths:?}");
+        return ExitCode::from(2);
+    }
+    let runs = runs.max(1);
+    let (mut passed, mut failed) = (0usize, 0usize);
+    for file in &files {
+        let shown = file.display().to_string();
+        let prepared = match prepare(file, None) {
+            Ok(p) => p,
+            Err(_) => {
+                println!("FAIL  {shown}  does not check or cannot run here");
+                failed += 1;
+                continue;
+            }
+        };
+        let traces: Vec<Result<Trace, String>> = (0..runs)
+            .into_par_iter()
+            .map(|i| run_once(&prepared, seed + i))
+            .collect();
+        let traces: Vec<Trace> = match traces.into_iter().collect() {
+            Ok(t) => t,
+            Err(message) => {
+                println!("FAIL  {shown}  {message}");
+                failed += 1;
+                continue;
+            }
+        };
+        let Some(task) = prepared.compiled.task.as_ref() else {
+            continue;
+        };
+        if task.expectations.is_empty() {
+            let ok = traces
+                .iter()
+                .filter(|t| t.outcome == RunOutcome::Succeeded)
+                .count();
+            let pass = ok as u64 == runs;
+            println!(
+                "{}  {shown}  every step succeeds   {ok}/{runs} runs",
+                if pass { "PASS" } else { "FAIL" }
+            );
+            if pass { passed += 1 } else { failed += 1 }
+        }
+        for (i, expectation) in task.expectations.iter().enumerate() {
+            let held = traces
+                .iter()
+                .filter(|t| t.expectations.get(i).is_some_and(|e| e.passed))
+                .count();
+            let needed = expectation.min_pass_rate.unwrap_or(1.0);
+            let pass = held as f64 >= needed * runs as f64 - 1e-9;
+            let rate = expectation
+                .min_pass_rate
+                .map(|r| format!(" (needs {:.0}%)", r * 100.0))
+                .unwrap_or_default();
+            println!(
+                "{}  {shown}:{}  {}   {held}/{runs} runs{rate}",
+                if pass { "PASS" } else { "FAIL" },
+                expectation.line,
+                expectation.text
+            );
+            if pass { passed += 1 } else { failed += 1 }
+        }
+    }
+    println!("{passed} passed, {failed} failed");
+    if failed == 0 {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
     }
 }
 
 fn check(files: &[PathBuf]) -> ExitCode {
-    let style = if std::io::stdout().is_terminal() {
-        Style::Colour
-    } else {
-        Style::Plain
-    };
-    let width = 100;
+    let style = style();
+    let width = WIDTH;
     let (mut errors, mut warnings, mut failed_files, mut unreadable) = (0, 0, 0, 0);
     for file in files {
         let source = match std::fs::read_to_string(file) {

@@ -1,47 +1,226 @@
 //! Cell descriptions: TOML files (`tasks/cells/*.toml`) that say what a cell
-//! has. All numbers are SI, and every key says its unit (`max_opening_m`).
+//! has. All numbers are SI, and every key names its unit (`max_opening_m`).
+//! A pose is `{ xyz_m = [x, y, z], quat_wxyz = [w, x, y, z] }`. Unknown keys
+//! are errors, so a typo never silently falls back to a default.
 //!
 //! ```toml
 //! name = "Denso VS060 cell"
+//! kind = "sim"                      # sim | scripted | hardware
+//!
+//! [robot]
+//! position_sigma_m = 0.0003
 //!
 //! [gripper]
 //! max_opening_m = 0.085
 //!
 //! [[camera]]
 //! name = "camera"
+//! base_from_camera = { xyz_m = [0.9, 0.0, 0.7], quat_wxyz = [0.0, 0.3827, 0.9239, 0.0] }
+//! sigma_rot_rad = [0.002, 0.002, 0.002]
+//! sigma_trans_m = [0.001, 0.001, 0.001]
 //! ```
 
-use crate::check::CellFacts;
-use serde::Deserialize;
-use std::path::Path;
+use nalgebra::{Isometry3, Matrix3, Quaternion, Translation3, UnitQuaternion, Vector3};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// A pose as written in a description.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PoseDescription {
+    /// Position (m).
+    pub xyz_m: [f64; 3],
+    /// Orientation as a unit quaternion (w, x, y, z); normalised on load.
+    pub quat_wxyz: [f64; 4],
+}
+
+impl PoseDescription {
+    /// The pose as an isometry.
+    ///
+    /// ```
+    /// use sigmatask::cell::description::PoseDescription;
+    /// let pose = PoseDescription { xyz_m: [1.0, 0.0, 0.0], quat_wxyz: [2.0, 0.0, 0.0, 0.0] };
+    /// assert_eq!(pose.isometry().translation.x, 1.0);
+    /// assert_eq!(pose.isometry().rotation.w, 1.0);
+    /// ```
+    pub fn isometry(&self) -> Isometry3<f64> {
+        let [w, x, y, z] = self.quat_wxyz;
+        Isometry3::from_parts(
+            Translation3::new(self.xyz_m[0], self.xyz_m[1], self.xyz_m[2]),
+            UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)),
+        )
+    }
+
+    /// The description of an isometry.
+    pub fn from_isometry(pose: &Isometry3<f64>) -> PoseDescription {
+        let q = pose.rotation.quaternion();
+        PoseDescription {
+            xyz_m: [pose.translation.x, pose.translation.y, pose.translation.z],
+            quat_wxyz: [q.w, q.i, q.j, q.k],
+        }
+    }
+}
+
+/// What kind of cell a description is for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum CellKind {
+    /// The built-in physically simulated cell.
+    #[default]
+    Sim,
+    /// A cell that replays a script of measurements (`script = "file.json"`).
+    Scripted,
+    /// Real hardware, through an integrator's implementation of the trait.
+    Hardware,
+}
+
+/// The robot arm.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotDescription {
+    /// σ of the positioning error of the tool, each axis (m).
+    pub position_sigma_m: f64,
+    /// σ of the orientation error of the tool, each axis (rad).
+    #[serde(default)]
+    pub orientation_sigma_rad: f64,
+}
 
 /// The parallel-jaw gripper.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct GripperDescription {
     /// The widest opening of the fingers (m).
     pub max_opening_m: f64,
+    /// The weakest grip force (N).
+    #[serde(default = "default_min_force")]
+    pub min_force_n: f64,
+    /// The strongest grip force (N).
+    #[serde(default = "default_max_force")]
+    pub max_force_n: f64,
+    /// σ of the finger-width reading (m).
+    #[serde(default = "default_width_sigma")]
+    pub width_sigma_m: f64,
 }
 
-/// A camera of the cell.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+fn default_min_force() -> f64 {
+    20.0
+}
+fn default_max_force() -> f64 {
+    235.0
+}
+fn default_width_sigma() -> f64 {
+    0.2e-3
+}
+
+/// The wrist force/torque sensor.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ForceSensorDescription {
+    /// Range of each force axis (N).
+    pub max_force_n: f64,
+    /// Range of each torque axis (N·m).
+    pub max_torque_nm: f64,
+    /// σ of the force noise (N).
+    pub force_sigma_n: f64,
+}
+
+/// Safety limits, enforced by the executor and by the cell.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LimitsDescription {
+    /// The largest contact force any step may command (N).
+    pub max_force_n: f64,
+    /// The fastest tool speed any step may command (m/s).
+    pub max_speed_m_s: f64,
+    /// The largest radius a search pattern may reach (m).
+    pub max_search_radius_m: f64,
+}
+
+/// A camera of the cell and what is known of its pose.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CameraDescription {
     /// The name a task uses (`locate obj1 via NAME`).
     pub name: String,
+    /// The camera's pose in the robot base (the hand-eye result).
+    pub base_from_camera: Option<PoseDescription>,
+    /// σ of the camera pose's rotation perturbation, base axes (rad).
+    #[serde(default)]
+    pub sigma_rot_rad: [f64; 3],
+    /// σ of the camera pose's translation perturbation, base axes (m).
+    #[serde(default)]
+    pub sigma_trans_m: [f64; 3],
+    /// A full rotation covariance (rad², row-major), instead of `sigma_rot_rad`.
+    pub cov_rot_rad2: Option<[[f64; 3]; 3]>,
+    /// A full translation covariance (m², row-major), instead of `sigma_trans_m`.
+    pub cov_trans_m2: Option<[[f64; 3]; 3]>,
+}
+
+impl CameraDescription {
+    /// The covariances of the camera pose (rotation, translation).
+    pub fn covariances(&self) -> (Matrix3<f64>, Matrix3<f64>) {
+        let full = |m: &[[f64; 3]; 3]| Matrix3::from_fn(|i, j| m[i][j]);
+        let diagonal = |s: &[f64; 3]| Matrix3::from_diagonal(&Vector3::from(*s).map(|x| x * x));
+        (
+            self.cov_rot_rad2
+                .as_ref()
+                .map_or_else(|| diagonal(&self.sigma_rot_rad), full),
+            self.cov_trans_m2
+                .as_ref()
+                .map_or_else(|| diagonal(&self.sigma_trans_m), full),
+        )
+    }
 }
 
 /// What a cell has.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CellDescription {
     /// A human name for messages.
     pub name: String,
+    /// Which kind of cell.
+    #[serde(default)]
+    pub kind: CellKind,
+    /// For a scripted cell: the script (JSON), relative to the description.
+    pub script: Option<PathBuf>,
+    /// The robot.
+    #[serde(default = "default_robot")]
+    pub robot: RobotDescription,
     /// The gripper.
     pub gripper: GripperDescription,
+    /// The force/torque sensor.
+    #[serde(default = "default_force_sensor")]
+    pub force_sensor: ForceSensorDescription,
+    /// Safety limits.
+    #[serde(default = "default_limits")]
+    pub limits: LimitsDescription,
     /// The cameras.
     #[serde(default, rename = "camera")]
     pub cameras: Vec<CameraDescription>,
+}
+
+fn default_robot() -> RobotDescription {
+    RobotDescription {
+        position_sigma_m: 0.3e-3,
+        orientation_sigma_rad: 0.0,
+    }
+}
+
+fn default_force_sensor() -> ForceSensorDescription {
+    // An ATI Gamma SI-65-5.
+    ForceSensorDescription {
+        max_force_n: 65.0,
+        max_torque_nm: 5.0,
+        force_sigma_n: 0.025,
+    }
+}
+
+fn default_limits() -> LimitsDescription {
+    LimitsDescription {
+        max_force_n: 40.0,
+        max_speed_m_s: 0.25,
+        max_search_radius_m: 0.03,
+    }
 }
 
 /// Why a cell description could not be used.
@@ -75,22 +254,34 @@ pub enum DescriptionError {
 
 impl CellDescription {
     /// The built-in simulated cell: the paper's platform (Robotiq 2F-85
-    /// gripper opening to 85 mm, one 3D camera named `camera`).
+    /// gripper opening to 85 mm, an ATI Gamma F/T sensor, one 3D camera
+    /// named `camera` on a tripod about 1 m from the parts, looking down at
+    /// about 45°, robot positioning error 0.3 mm).
     ///
     /// ```
     /// let cell = sigmatask::cell::CellDescription::builtin();
     /// assert_eq!(cell.cameras[0].name, "camera");
     /// ```
     pub fn builtin() -> CellDescription {
-        CellDescription {
-            name: "the built-in simulated cell".to_string(),
-            gripper: GripperDescription {
-                max_opening_m: 0.085,
-            },
-            cameras: vec![CameraDescription {
-                name: "camera".to_string(),
-            }],
-        }
+        let text = include_str!("../../tasks/cells/builtin.toml");
+        // The built-in file is part of the crate and is tested to load.
+        CellDescription::from_toml(text, "tasks/cells/builtin.toml").unwrap_or_else(|_| {
+            CellDescription {
+                name: "the built-in simulated cell".to_string(),
+                kind: CellKind::Sim,
+                script: None,
+                robot: default_robot(),
+                gripper: GripperDescription {
+                    max_opening_m: 0.085,
+                    min_force_n: default_min_force(),
+                    max_force_n: default_max_force(),
+                    width_sigma_m: default_width_sigma(),
+                },
+                force_sensor: default_force_sensor(),
+                limits: default_limits(),
+                cameras: Vec::new(),
+            }
+        })
     }
 
     /// Parses and validates a description; `path` names it in errors.
@@ -107,23 +298,98 @@ impl CellDescription {
             path: path.to_string(),
             message: e.message().to_string(),
         })?;
-        let opening = cell.gripper.max_opening_m;
-        if !(opening.is_finite() && opening > 0.0) {
-            return Err(DescriptionError::Invalid {
-                path: path.to_string(),
-                message: format!("gripper.max_opening_m must be positive, found {opening}"),
-            });
+        cell.validate(path)?;
+        Ok(cell)
+    }
+
+    fn validate(&self, path: &str) -> Result<(), DescriptionError> {
+        let invalid = |message: String| DescriptionError::Invalid {
+            path: path.to_string(),
+            message,
+        };
+        let positive = |what: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(invalid(format!("{what} must be positive, found {v}")))
+            }
+        };
+        let non_negative = |what: &str, v: f64| {
+            if v.is_finite() && v >= 0.0 {
+                Ok(())
+            } else {
+                Err(invalid(format!(
+                    "{what} must be zero or positive, found {v}"
+                )))
+            }
+        };
+        positive("gripper.max_opening_m", self.gripper.max_opening_m)?;
+        positive("gripper.max_force_n", self.gripper.max_force_n)?;
+        non_negative("gripper.min_force_n", self.gripper.min_force_n)?;
+        non_negative("gripper.width_sigma_m", self.gripper.width_sigma_m)?;
+        if self.gripper.min_force_n > self.gripper.max_force_n {
+            return Err(invalid(format!(
+                "gripper.min_force_n ({}) exceeds gripper.max_force_n ({})",
+                self.gripper.min_force_n, self.gripper.max_force_n
+            )));
+        }
+        non_negative("robot.position_sigma_m", self.robot.position_sigma_m)?;
+        non_negative(
+            "robot.orientation_sigma_rad",
+            self.robot.orientation_sigma_rad,
+        )?;
+        positive("force_sensor.max_force_n", self.force_sensor.max_force_n)?;
+        positive(
+            "force_sensor.max_torque_nm",
+            self.force_sensor.max_torque_nm,
+        )?;
+        non_negative(
+            "force_sensor.force_sigma_n",
+            self.force_sensor.force_sigma_n,
+        )?;
+        positive("limits.max_force_n", self.limits.max_force_n)?;
+        positive("limits.max_speed_m_s", self.limits.max_speed_m_s)?;
+        positive(
+            "limits.max_search_radius_m",
+            self.limits.max_search_radius_m,
+        )?;
+        if self.kind == CellKind::Scripted && self.script.is_none() {
+            return Err(invalid(
+                "a scripted cell needs `script = \"FILE.json\"`".to_string(),
+            ));
         }
         let mut seen = std::collections::HashSet::new();
-        for camera in &cell.cameras {
+        for camera in &self.cameras {
             if !seen.insert(camera.name.as_str()) {
-                return Err(DescriptionError::Invalid {
-                    path: path.to_string(),
-                    message: format!("two cameras are named `{}`", camera.name),
-                });
+                return Err(invalid(format!("two cameras are named `{}`", camera.name)));
+            }
+            let sigmas = camera.sigma_rot_rad.iter().chain(&camera.sigma_trans_m);
+            for s in sigmas {
+                non_negative(&format!("camera `{}` sigma", camera.name), *s)?;
+            }
+            if let Some(pose) = &camera.base_from_camera {
+                let q = pose.quat_wxyz;
+                let norm = q.iter().map(|x| x * x).sum::<f64>().sqrt();
+                if !(norm.is_finite() && norm > 1e-9) || pose.xyz_m.iter().any(|x| !x.is_finite()) {
+                    return Err(invalid(format!(
+                        "camera `{}`: base_from_camera is not a valid pose",
+                        camera.name
+                    )));
+                }
+            }
+            let (cov_rot, cov_trans) = camera.covariances();
+            for (what, cov) in [("cov_rot_rad2", cov_rot), ("cov_trans_m2", cov_trans)] {
+                let symmetric = (cov - cov.transpose()).amax() <= 1e-12 * cov.amax().max(1e-300);
+                let eigen = nalgebra::SymmetricEigen::new(cov);
+                if !symmetric || eigen.eigenvalues.iter().any(|&l| l.is_nan() || l < -1e-15) {
+                    return Err(invalid(format!(
+                        "camera `{}`: {what} is not a covariance (symmetric, positive semi-definite)",
+                        camera.name
+                    )));
+                }
             }
         }
-        Ok(cell)
+        Ok(())
     }
 
     /// Reads and validates a description file.
@@ -133,15 +399,16 @@ impl CellDescription {
             path: shown.clone(),
             source,
         })?;
-        CellDescription::from_toml(&text, &shown)
+        let mut cell = CellDescription::from_toml(&text, &shown)?;
+        // Paths inside a description are relative to the description.
+        if let (Some(script), Some(folder)) = (&cell.script, path.parent()) {
+            cell.script = Some(folder.join(script));
+        }
+        Ok(cell)
     }
 
-    /// What the checker needs of this cell.
-    pub fn facts(&self) -> CellFacts {
-        CellFacts {
-            name: self.name.clone(),
-            cameras: self.cameras.iter().map(|c| c.name.clone()).collect(),
-            gripper_max_opening: self.gripper.max_opening_m,
-        }
+    /// The camera with this name.
+    pub fn camera(&self, name: &str) -> Option<&CameraDescription> {
+        self.cameras.iter().find(|c| c.name == name)
     }
 }

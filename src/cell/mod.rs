@@ -1,8 +1,533 @@
-//! Cells: what a task runs in. This module will hold the Cell trait (the
-//! hardware abstraction, speaking measurements and poses, never beliefs);
-//! for now it holds the cell description files, which the checker reads for
-//! the facts it proves against (cameras, gripper opening).
+//! Cells: the hardware abstraction a task runs against.
+//!
+//! A cell speaks **measurements and poses, never beliefs**: a camera gives a
+//! point cloud or a pose with the covariance its vendor's estimator reports;
+//! a guarded move gives the contact it stopped on; a gripper gives its
+//! finger width. The executor turns these into belief updates, so a
+//! hardware integrator implements [`Cell`] without learning the estimators.
+//!
+//! All poses are `Isometry3<f64>` in the robot base frame unless the name
+//! says otherwise (`camera_from_part`); all quantities are SI. A method
+//! returns `Ok` with an outcome for whatever the world did (a contact, no
+//! contact within the travel, a part that is not there) and `Err` only for
+//! what went wrong with the cell itself.
+//!
+//! Shipped implementations: [`scripted::ScriptedCell`] (replays given
+//! measurements, for tests) and the decorators [`recorder::Recorder`] (every
+//! call and its result, time-stamped, to JSON) and
+//! [`faults::FaultInjector`] (fail the Nth call of a kind).
 
 pub mod description;
+pub mod faults;
+pub mod recorder;
+pub mod scripted;
 
-pub use description::{CellDescription, DescriptionError};
+pub use description::{CellDescription, CellKind, DescriptionError};
+
+/// Why a cell could not be opened from its description.
+#[derive(Debug, thiserror::Error)]
+pub enum OpenError {
+    /// The description names a kind this build cannot open.
+    #[error("{0}")]
+    NotAvailable(String),
+    /// The scripted cell's script could not be read.
+    #[error(transparent)]
+    Script(#[from] scripted::ScriptError),
+}
+
+/// Opens the cell a description describes. `seed` seeds a simulated cell's
+/// world (its true placements and its sensor noise).
+pub fn open(description: &CellDescription, seed: u64) -> Result<Box<dyn Cell>, OpenError> {
+    let _ = seed;
+    match description.kind {
+        CellKind::Scripted => {
+            let script = description.script.as_ref().ok_or_else(|| {
+                OpenError::NotAvailable(
+                    "a scripted cell needs `script = \"FILE.json\"`".to_string(),
+                )
+            })?;
+            Ok(Box::new(scripted::ScriptedCell::load(script)?))
+        }
+        CellKind::Sim => Err(OpenError::NotAvailable(format!(
+            "{} is a simulated cell, and the simulated cell has not landed in this build; run against a scripted cell (`kind = \"scripted\"`)",
+            description.name
+        ))),
+        CellKind::Hardware => Err(OpenError::NotAvailable(format!(
+            "{} is hardware: the command line links no hardware driver; implement `sigmatask::cell::Cell` for your robot and run the task from Rust (see examples/)",
+            description.name
+        ))),
+    }
+}
+
+use nalgebra::{Isometry3, Matrix3, Point3, Unit, Vector3};
+use serde::{Deserialize, Serialize};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// Pin or hole, for a cell that builds or renders parts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum FeatureShape {
+    /// A cylinder standing out of the part along its +z or −z.
+    Pin,
+    /// A cylindrical hole into the part.
+    Hole,
+}
+
+/// A pin or hole of a part, in the part's frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FeatureGeometry {
+    /// The feature's name.
+    pub name: String,
+    /// Pin or hole.
+    pub shape: FeatureShape,
+    /// The centre of its base on the part's face (m, part frame).
+    pub position: Vector3<f64>,
+    /// Radius (m).
+    pub radius: f64,
+    /// Length of a pin or depth of a hole (m).
+    pub length: f64,
+}
+
+/// The known geometry of a part: a box centred on its frame, z up.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PartGeometry {
+    /// The part's name.
+    pub name: String,
+    /// Full side lengths along x, y, z (m).
+    pub size: Vector3<f64>,
+    /// Clamped to the table.
+    pub fixed: bool,
+    /// Pins and holes.
+    pub features: Vec<FeatureGeometry>,
+}
+
+/// What a camera reports about a part.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum Observation {
+    /// A pose estimate with the covariance of its left perturbations
+    /// (`R = exp([ξ_R]x) R̄` in the camera frame), as a vendor estimator
+    /// reports it.
+    Pose {
+        /// The part's pose in the camera frame.
+        camera_from_part: Isometry3<f64>,
+        /// Covariance of the rotation perturbation (rad², camera axes).
+        cov_rot: Matrix3<f64>,
+        /// Covariance of the translation perturbation (m², camera axes).
+        cov_trans: Matrix3<f64>,
+    },
+    /// The points of the visible surfaces, with what is known of the
+    /// camera's calibration and noise.
+    PointCloud {
+        /// Points in the camera frame (m).
+        points_in_camera: Vec<Point3<f64>>,
+        /// The intrinsic calibration and its uncertainty.
+        intrinsics: Intrinsics,
+        /// σ of the depth noise along the viewing ray (m) at 1 m.
+        depth_sigma: f64,
+    },
+}
+
+/// A pinhole camera's intrinsic calibration and its uncertainty (σ of each
+/// parameter, pixels).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Intrinsics {
+    /// Focal lengths fx, fy (px).
+    pub focal: [f64; 2],
+    /// Principal point cx, cy (px).
+    pub principal: [f64; 2],
+    /// σ of fx, fy (px).
+    pub focal_sigma: [f64; 2],
+    /// σ of cx, cy (px).
+    pub principal_sigma: [f64; 2],
+}
+
+/// One robot/pattern pose pair for hand-eye calibration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Station {
+    /// The gripper in the base, as the robot reports it.
+    pub base_from_gripper: Isometry3<f64>,
+    /// The calibration pattern (held by the gripper) in the camera frame.
+    pub camera_from_pattern: Isometry3<f64>,
+}
+
+/// Force and torque at the wrist, in the tool frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Wrench {
+    /// Force (N).
+    pub force: Vector3<f64>,
+    /// Torque (N·m).
+    pub torque: Vector3<f64>,
+}
+
+impl Wrench {
+    /// No force, no torque.
+    pub fn zero() -> Wrench {
+        Wrench {
+            force: Vector3::zeros(),
+            torque: Vector3::zeros(),
+        }
+    }
+}
+
+/// When a motion stops: data, not a closure, so that a checker can validate
+/// it and a simulator evaluate it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum StopCondition {
+    /// The contact force along the motion (or press) axis exceeds this (N).
+    ForceAbove {
+        /// Threshold (N).
+        newtons: f64,
+    },
+    /// The tool moved this far along the press axis beyond where the path
+    /// holds it (m): the pin dropped into a hole.
+    DepthDrop {
+        /// Drop (m).
+        metres: f64,
+    },
+    /// The force along the press axis stayed within `[min, max]` for `hold` s.
+    ForceBand {
+        /// Lower bound (N).
+        min: f64,
+        /// Upper bound (N).
+        max: f64,
+        /// How long (s).
+        hold: f64,
+    },
+    /// The motion took this long (s).
+    Timeout {
+        /// Limit (s).
+        seconds: f64,
+    },
+    /// Whichever comes first.
+    Any(Vec<StopCondition>),
+}
+
+/// A straight motion that stops on contact.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GuardedMove {
+    /// The direction of motion, in the base frame.
+    pub direction: Unit<Vector3<f64>>,
+    /// The farthest it may go (m).
+    pub travel: f64,
+    /// Speed (m/s).
+    pub speed: f64,
+    /// When to stop.
+    pub stop: StopCondition,
+}
+
+/// What a guarded move found. A contact is the success of the move.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum GuardedOutcome {
+    /// It stopped on a contact.
+    Contact {
+        /// Where the tool stopped.
+        base_from_tool: Isometry3<f64>,
+        /// The wrist wrench when it stopped.
+        wrench: Wrench,
+        /// How far it went (m).
+        travelled: f64,
+    },
+    /// It went the whole travel without touching anything.
+    NoContact {
+        /// Where the tool stopped.
+        base_from_tool: Isometry3<f64>,
+    },
+}
+
+/// A path followed under force control: the tool tracks the waypoints in
+/// the plane normal to `press_axis` and presses along it with `press_force`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CompliantPath {
+    /// The tool positions to pass, in the base frame (m).
+    pub waypoints_in_base: Vec<Point3<f64>>,
+    /// Path speed (m/s).
+    pub speed: f64,
+    /// Press force (N).
+    pub press_force: f64,
+    /// The press direction, in the base frame.
+    pub press_axis: Unit<Vector3<f64>>,
+}
+
+/// Why a compliant path stopped.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum StopReason {
+    /// The depth dropped by at least the condition's value.
+    DepthDrop {
+        /// The measured drop (m).
+        metres: f64,
+    },
+    /// The force rose above the condition's value.
+    ForceAbove {
+        /// The measured force (N).
+        newtons: f64,
+    },
+    /// The force stayed in the band.
+    ForceBand,
+    /// Time ran out.
+    Timeout {
+        /// Elapsed (s).
+        seconds: f64,
+    },
+}
+
+/// What following a compliant path did.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum PathOutcome {
+    /// A stop condition fired.
+    Stopped {
+        /// The waypoint being approached when it fired.
+        at_index: usize,
+        /// Where the tool was.
+        base_from_tool: Isometry3<f64>,
+        /// The wrist wrench.
+        wrench: Wrench,
+        /// Which condition.
+        reason: StopReason,
+    },
+    /// The whole path was followed.
+    Completed {
+        /// Where the tool ended.
+        base_from_tool: Isometry3<f64>,
+    },
+    /// The cancel token was set; the tool holds where it was.
+    Cancelled {
+        /// Where the tool stopped.
+        base_from_tool: Isometry3<f64>,
+    },
+}
+
+/// What closing the gripper did.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum GripOutcome {
+    /// The fingers stopped on a part at this width (m).
+    Holding {
+        /// Finger width (m).
+        width: f64,
+    },
+    /// The fingers closed on nothing.
+    Empty {
+        /// Finger width (m).
+        width: f64,
+    },
+}
+
+/// Cancels a running motion from another thread.
+#[derive(Debug, Clone, Default)]
+pub struct CancelToken(Arc<AtomicBool>);
+
+impl CancelToken {
+    /// A token not yet cancelled.
+    pub fn new() -> CancelToken {
+        CancelToken::default()
+    }
+
+    /// Asks every motion watching this token to stop.
+    pub fn cancel(&self) {
+        self.0.store(true, Ordering::SeqCst);
+    }
+
+    /// True once [`cancel`](Self::cancel) was called.
+    pub fn is_cancelled(&self) -> bool {
+        self.0.load(Ordering::SeqCst)
+    }
+}
+
+/// What went wrong with a cell: faults, not outcomes. Carries the measured
+/// numbers.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, thiserror::Error)]
+#[non_exhaustive]
+pub enum CellError {
+    /// A motion or call exceeded its time limit.
+    #[error("timed out after {after} s (limit {limit} s)")]
+    Timeout {
+        /// Elapsed (s).
+        after: f64,
+        /// The limit (s).
+        limit: f64,
+    },
+    /// A force beyond the safety limit was measured.
+    #[error("force limit exceeded: {measured} N (limit {limit} N)")]
+    ForceLimit {
+        /// Measured (N).
+        measured: f64,
+        /// The limit (N).
+        limit: f64,
+    },
+    /// A pose outside the workspace was commanded.
+    #[error("pose outside the workspace: xyz {xyz:?} m")]
+    Workspace {
+        /// The commanded position (m).
+        xyz: [f64; 3],
+    },
+    /// The cell lacks what was asked.
+    #[error("not supported by this cell: {capability}")]
+    NotSupported {
+        /// What is missing.
+        capability: String,
+    },
+    /// A device reported an error.
+    #[error("device error: {message}")]
+    Device {
+        /// The device's message.
+        message: String,
+    },
+}
+
+/// The kinds of call a cell answers; the recorder and the fault injector
+/// count calls by kind.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CallKind {
+    /// [`Cell::observe`]
+    Observe,
+    /// [`Cell::calibration_stations`]
+    CalibrationStations,
+    /// [`Cell::move_to`]
+    MoveTo,
+    /// [`Cell::guarded_move`]
+    GuardedMove,
+    /// [`Cell::follow_compliant`]
+    FollowCompliant,
+    /// [`Cell::wrench`]
+    Wrench,
+    /// [`Cell::tool_pose`]
+    ToolPose,
+    /// [`Cell::open_gripper`]
+    OpenGripper,
+    /// [`Cell::close_gripper`]
+    CloseGripper,
+}
+
+/// The cell's ground truth, where it knows it (simulation). Only the trace
+/// reads it; no estimator ever does.
+pub trait GroundTruth {
+    /// The true pose of a part in the base frame.
+    fn part_in_base(&self, part: &str) -> Option<Isometry3<f64>>;
+    /// The true pose of a held part in the gripper frame.
+    fn part_in_gripper(&self, part: &str) -> Option<Isometry3<f64>>;
+}
+
+/// The hardware abstraction. Methods speak measurements and poses; see the
+/// module documentation for the conventions.
+pub trait Cell {
+    /// A short name for traces (`"sim"`, `"scripted"`, a robot's name).
+    fn name(&self) -> &str;
+
+    /// The cell clock (s): simulated time, or wall time on hardware.
+    fn now(&self) -> f64;
+
+    /// Makes the cell ready for a task with these parts (a simulator builds
+    /// its world and draws the true placements; hardware checks it can see
+    /// and reach them).
+    fn prepare(&mut self, parts: &[PartGeometry]) -> Result<(), CellError>;
+
+    /// What `camera` sees of `part`; `hint` is where the part is believed
+    /// to be (base frame), for a camera that needs a region of interest.
+    fn observe(
+        &mut self,
+        camera: &str,
+        part: &PartGeometry,
+        hint: Option<&Isometry3<f64>>,
+    ) -> Result<Observation, CellError>;
+
+    /// `n` robot/pattern pose pairs for hand-eye calibration of `camera`.
+    fn calibration_stations(&mut self, camera: &str, n: usize) -> Result<Vec<Station>, CellError>;
+
+    /// Free motion of the tool to a pose.
+    fn move_to(&mut self, base_from_tool: &Isometry3<f64>, speed: f64) -> Result<(), CellError>;
+
+    /// A straight motion that stops on contact (a contact is `Ok`).
+    fn guarded_move(&mut self, motion: &GuardedMove) -> Result<GuardedOutcome, CellError>;
+
+    /// Compliant path following, until a stop condition fires, the path
+    /// ends, or `cancel` is set.
+    fn follow_compliant(
+        &mut self,
+        path: &CompliantPath,
+        stop: &StopCondition,
+        cancel: &CancelToken,
+    ) -> Result<PathOutcome, CellError>;
+
+    /// The wrist wrench now, in the tool frame.
+    fn wrench(&mut self) -> Result<Wrench, CellError>;
+
+    /// The tool pose the robot reports.
+    fn tool_pose(&mut self) -> Result<Isometry3<f64>, CellError>;
+
+    /// Opens the fingers to `width` (m).
+    fn open_gripper(&mut self, width: f64) -> Result<(), CellError>;
+
+    /// Closes the fingers at `speed` (m/s) until they hold with `force` (N).
+    fn close_gripper(&mut self, speed: f64, force: f64) -> Result<GripOutcome, CellError>;
+
+    /// The ground truth, where the cell knows it.
+    fn truth(&self) -> Option<&dyn GroundTruth> {
+        None
+    }
+}
+
+/// A boxed cell is a cell, so decorators can wrap `Box<dyn Cell>`.
+impl<C: Cell + ?Sized> Cell for Box<C> {
+    fn name(&self) -> &str {
+        (**self).name()
+    }
+
+    fn now(&self) -> f64 {
+        (**self).now()
+    }
+
+    fn prepare(&mut self, parts: &[PartGeometry]) -> Result<(), CellError> {
+        (**self).prepare(parts)
+    }
+
+    fn observe(
+        &mut self,
+        camera: &str,
+        part: &PartGeometry,
+        hint: Option<&Isometry3<f64>>,
+    ) -> Result<Observation, CellError> {
+        (**self).observe(camera, part, hint)
+    }
+
+    fn calibration_stations(&mut self, camera: &str, n: usize) -> Result<Vec<Station>, CellError> {
+        (**self).calibration_stations(camera, n)
+    }
+
+    fn move_to(&mut self, base_from_tool: &Isometry3<f64>, speed: f64) -> Result<(), CellError> {
+        (**self).move_to(base_from_tool, speed)
+    }
+
+    fn guarded_move(&mut self, motion: &GuardedMove) -> Result<GuardedOutcome, CellError> {
+        (**self).guarded_move(motion)
+    }
+
+    fn follow_compliant(
+        &mut self,
+        path: &CompliantPath,
+        stop: &StopCondition,
+        cancel: &CancelToken,
+    ) -> Result<PathOutcome, CellError> {
+        (**self).follow_compliant(path, stop, cancel)
+    }
+
+    fn wrench(&mut self) -> Result<Wrench, CellError> {
+        (**self).wrench()
+    }
+
+    fn tool_pose(&mut self) -> Result<Isometry3<f64>, CellError> {
+        (**self).tool_pose()
+    }
+
+    fn open_gripper(&mut self, width: f64) -> Result<(), CellError> {
+        (**self).open_gripper(width)
+    }
+
+    fn close_gripper(&mut self, speed: f64, force: f64) -> Result<GripOutcome, CellError> {
+        (**self).close_gripper(speed, force)
+    }
+
+    fn truth(&self) -> Option<&dyn GroundTruth> {
+        (**self).truth()
+    }
+}

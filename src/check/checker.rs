@@ -546,11 +546,19 @@ impl Checker<'_> {
             after: self.beliefs.clone(),
         });
         if let Some(kind) = kind {
+            let text = self.source[span.start..span.end]
+                .split('#')
+                .next()
+                .unwrap_or("")
+                .split_whitespace()
+                .collect::<Vec<_>>()
+                .join(" ");
             self.steps.push(Step {
                 label,
                 kind,
                 line,
                 span,
+                text,
             });
         }
     }

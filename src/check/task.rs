@@ -90,6 +90,8 @@ pub struct Step {
     pub line: usize,
     /// The step's text in the source.
     pub span: Span,
+    /// The step's source text, whitespace folded, comment removed.
+    pub text: String,
 }
 
 impl Step {

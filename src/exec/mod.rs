@@ -1,0 +1,286 @@
+//! The executor: runs a checked task against a cell, threading every part's
+//! belief through every step.
+//!
+//! Consumes a [`Task`] (from `check/`), a [`CellDescription`] (what is known
+//! of the cell: camera poses, robot accuracy, limits), a [`Cell`] and an
+//! [`ExecConfig`] with the run's seed. Produces a [`Trace`]: per step the
+//! outcome, the times, the conversions and approximations, and the beliefs.
+//! Expected failures (a hole not found, a measurement that contradicts the
+//! belief, a cell fault) are step outcomes; after one the executor sends no
+//! further command and returns the partial trace. `Err` is kept for misuse
+//! (a description that cannot serve the task).
+
+mod expect;
+mod steps;
+pub mod store;
+pub mod trace;
+
+pub use store::{BeliefStore, Frame, PartBelief, Representation, StepLog};
+pub use trace::{ExpectationRecord, PartRecord, RunOutcome, StepOutcome, StepRecord, Trace};
+
+use crate::belief::{FitConfig, PoseGaussian};
+use crate::cell::{Cell, CellDescription, FeatureGeometry, FeatureShape, PartGeometry};
+use crate::check::{FeatureKind, StepKind, Task};
+use crate::diagnostic::Diagnostic;
+use rand::SeedableRng;
+use rand::rngs::StdRng;
+use std::time::Instant;
+
+/// Options of a run, with documented defaults.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ExecConfig {
+    /// The seed of every random draw the executor makes.
+    pub seed: u64,
+    /// How particles are fitted back to a Gaussian.
+    pub fit: FitConfig,
+    /// How far the tool retreats after a release (m). Default 0.05.
+    pub retreat_m: f64,
+    /// Speed of free motions (m/s), capped by the cell's limit. Default 0.1.
+    pub free_speed_m_s: f64,
+}
+
+impl Default for ExecConfig {
+    fn default() -> Self {
+        ExecConfig {
+            seed: 0,
+            fit: FitConfig::default(),
+            retreat_m: 0.05,
+            free_speed_m_s: 0.1,
+        }
+    }
+}
+
+/// Misuse: the run cannot start or continue for reasons that are not the
+/// world's doing.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ExecError {
+    /// The cell description cannot serve the task.
+    #[error("the cell description cannot serve this task: {0}")]
+    Description(String),
+    /// An invariant of the executor broke (a bug: please report it).
+    #[error("internal error: {0}")]
+    Internal(String),
+}
+
+/// The steps this build can run, and why the others cannot.
+pub fn unavailable_reason(kind: &StepKind) -> Option<&'static str> {
+    match kind {
+        StepKind::Locate { .. } | StepKind::Release { .. } => None,
+        StepKind::Calibrate { .. } => {
+            Some("hand-eye calibration (AX = XB with the covariance of X)")
+        }
+        StepKind::Grasp { .. } => Some("the planar grasp particle filter"),
+        StepKind::Touch { .. } => Some("touch localization (Scaling Series)"),
+        StepKind::Insert(_) => Some("insertion search patterns"),
+    }
+}
+
+/// Before anything moves: a diagnostic for each step this build cannot run.
+pub fn preflight(task: &Task) -> Vec<Diagnostic> {
+    task.steps
+        .iter()
+        .filter_map(|step| {
+            unavailable_reason(&step.kind).map(|what| {
+                Diagnostic::error(
+                    "sigmatask::exec::not_available",
+                    format!("`{}` is not available in this build", step.verb()),
+                )
+                .with_label(step.span, format!("needs {what}"))
+                .with_help("this step's estimator has not landed yet; `sigmatask check` still checks the task")
+            })
+        })
+        .collect()
+}
+
+/// The geometry a cell needs of the task's parts.
+pub fn part_geometry(task: &Task) -> Vec<PartGeometry> {
+    task.parts
+        .iter()
+        .map(|p| PartGeometry {
+            name: p.name.clone(),
+            size: p.size,
+            fixed: p.fixed,
+            features: p
+                .features
+                .iter()
+                .map(|f| FeatureGeometry {
+                    name: f.name.clone(),
+                    shape: match f.kind {
+                        FeatureKind::Pin => FeatureShape::Pin,
+                        FeatureKind::Hole => FeatureShape::Hole,
+                    },
+                    position: f.position_in_part,
+                    radius: f.radius,
+                    length: f.length,
+                })
+                .collect(),
+        })
+        .collect()
+}
+
+/// What a step function works with.
+pub(crate) struct Context<'a> {
+    pub description: &'a CellDescription,
+    pub config: &'a ExecConfig,
+    pub geometry: Vec<PartGeometry>,
+    pub store: BeliefStore,
+    pub rng: StdRng,
+    cell: &'a mut dyn Cell,
+    /// Wall time spent inside cell calls during the current step.
+    cell_wall: f64,
+}
+
+impl Context<'_> {
+    /// Calls the cell, timing the call so that compute time excludes it.
+    pub fn cell<T>(&mut self, call: impl FnOnce(&mut dyn Cell) -> T) -> T {
+        let start = Instant::now();
+        let result = call(&mut *self.cell);
+        self.cell_wall += start.elapsed().as_secs_f64();
+        result
+    }
+
+    /// The camera's pose in the base, as the description gives it.
+    pub fn camera_pose(&self, camera: &str) -> Result<PoseGaussian, ExecError> {
+        let description = self
+            .description
+            .camera(camera)
+            .ok_or_else(|| ExecError::Description(format!("no camera `{camera}`")))?;
+        let pose = description.base_from_camera.as_ref().ok_or_else(|| {
+            ExecError::Description(format!(
+                "camera `{camera}` has no `base_from_camera`: calibrate it and add the result to the cell file"
+            ))
+        })?;
+        let (cov_rot, cov_trans) = description.covariances();
+        PoseGaussian::new(pose.isometry(), cov_rot, cov_trans)
+            .map_err(|e| ExecError::Description(format!("camera `{camera}`: {e}")))
+    }
+}
+
+/// Runs a task. The cell is prepared with the task's parts first; each step
+/// then runs in order until one does not succeed.
+///
+/// ```
+/// use nalgebra::{Isometry3, Matrix3};
+/// use sigmatask::cell::Observation;
+/// use sigmatask::cell::scripted::ScriptedCell;
+/// use sigmatask::exec::{run, ExecConfig, RunOutcome};
+/// let source = "task t\npart a = box(20 mm, 50 mm, 110 mm)\nlocate a via camera\nexpect a after locate: sigma(x) <= 5 mm\n";
+/// let compiled = sigmatask::compile(source, None);
+/// let task = compiled.task.expect("checks");
+/// let seen = Observation::Pose { camera_from_part: Isometry3::translation(0.0, 0.0, 1.0), cov_rot: Matrix3::identity() * 1e-6, cov_trans: Matrix3::identity() * 1e-6 };
+/// let mut cell = ScriptedCell::new().with_observation("a", seen);
+/// let trace = run(&task, &compiled.cell, &mut cell, &ExecConfig::default()).unwrap();
+/// assert_eq!(trace.outcome, RunOutcome::Succeeded);
+/// ```
+pub fn run(
+    task: &Task,
+    description: &CellDescription,
+    cell: &mut dyn Cell,
+    config: &ExecConfig,
+) -> Result<Trace, ExecError> {
+    let geometry = part_geometry(task);
+    let cell_name = cell.name().to_string();
+    let mut steps_run: Vec<StepRecord> = Vec::new();
+    let prepared = cell.prepare(&geometry);
+    let mut ctx = Context {
+        description,
+        config,
+        geometry,
+        store: BeliefStore::new(),
+        rng: StdRng::seed_from_u64(config.seed),
+        cell,
+        cell_wall: 0.0,
+    };
+    let mut failed = false;
+    if let Err(error) = prepared {
+        failed = true;
+        steps_run.push(StepRecord {
+            index: 0,
+            label: None,
+            verb: "prepare",
+            line: 0,
+            text: "prepare the cell".to_string(),
+            outcome: StepOutcome::CellFault {
+                error: error.to_string(),
+            },
+            cell_time_s: 0.0,
+            compute_time_s: 0.0,
+            conversions: Vec::new(),
+            approximations: Vec::new(),
+            subjects: Vec::new(),
+            parts: Default::default(),
+            details: serde_json::json!({}),
+        });
+    }
+    for (index, step) in task.steps.iter().enumerate() {
+        if failed {
+            break;
+        }
+        let cell_start = ctx.cell.now();
+        let wall_start = Instant::now();
+        ctx.cell_wall = 0.0;
+        let subjects_of =
+            |parts: &[usize]| parts.iter().map(|&p| task.parts[p].name.clone()).collect();
+        let result = match &step.kind {
+            StepKind::Locate {
+                part,
+                camera,
+                samples,
+            } => steps::locate(&mut ctx, *part, camera, *samples)?,
+            StepKind::Release { part } => steps::release(&mut ctx, *part)?,
+            StepKind::Grasp { part, .. } | StepKind::Touch { part, .. } => steps::not_available(
+                subjects_of(&[*part]),
+                unavailable_reason(&step.kind).unwrap_or("this step"),
+            ),
+            StepKind::Insert(insert) => steps::not_available(
+                subjects_of(&[insert.moving, insert.target]),
+                unavailable_reason(&step.kind).unwrap_or("this step"),
+            ),
+            StepKind::Calibrate { .. } => steps::not_available(
+                Vec::new(),
+                unavailable_reason(&step.kind).unwrap_or("this step"),
+            ),
+        };
+        let truth = ctx.cell.truth();
+        let parts = ctx
+            .store
+            .iter()
+            .filter_map(|(name, belief)| {
+                PartRecord::of(name, belief, truth).map(|r| (name.clone(), r))
+            })
+            .collect();
+        let compute = (wall_start.elapsed().as_secs_f64() - ctx.cell_wall).max(0.0);
+        failed = !result.outcome.is_ok();
+        steps_run.push(StepRecord {
+            index,
+            label: step.label.clone(),
+            verb: step.verb(),
+            line: step.line,
+            text: step.text.clone(),
+            outcome: result.outcome,
+            cell_time_s: ctx.cell.now() - cell_start,
+            compute_time_s: compute,
+            conversions: result.log.conversions,
+            approximations: result.log.approximations,
+            subjects: result.subjects,
+            parts,
+            details: result.details,
+        });
+    }
+    let expectations = expect::evaluate(task, &steps_run);
+    let outcome = if failed {
+        RunOutcome::StepFailed
+    } else if expectations.iter().all(|e| e.passed) {
+        RunOutcome::Succeeded
+    } else {
+        RunOutcome::ExpectationFailed
+    };
+    Ok(Trace {
+        task: task.name.clone(),
+        seed: config.seed,
+        cell: cell_name,
+        outcome,
+        steps: steps_run,
+        expectations,
+    })
+}

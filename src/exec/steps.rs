@@ -1,0 +1,344 @@
+//! One function per step kind. Each reads the beliefs it needs from the
+//! store (converting them as its estimator requires), talks to the cell,
+//! writes the beliefs it produces, and returns the step's outcome; a cell
+//! fault ends the step at once.
+
+use super::store::{Frame, PartBelief, Representation, StepLog};
+use super::trace::StepOutcome;
+use super::{Context, ExecError};
+use crate::belief::{Particles, PoseGaussian};
+use crate::cell::{CellError, Observation};
+use nalgebra::{Isometry3, Matrix3, Translation3};
+use serde_json::json;
+
+/// The result of a step function.
+pub(super) struct StepResult {
+    pub outcome: StepOutcome,
+    pub log: StepLog,
+    pub subjects: Vec<String>,
+    pub details: serde_json::Value,
+}
+
+impl StepResult {
+    fn new(subjects: Vec<String>) -> StepResult {
+        StepResult {
+            outcome: StepOutcome::Ok,
+            log: StepLog::default(),
+            subjects,
+            details: json!({}),
+        }
+    }
+
+    fn fault(mut self, error: CellError) -> StepResult {
+        self.outcome = StepOutcome::CellFault {
+            error: error.to_string(),
+        };
+        self
+    }
+}
+
+/// `locate PART via CAMERA`: the camera's pose estimate composed with the
+/// camera's pose in the base (hand-eye), first order.
+pub(super) fn locate(
+    ctx: &mut Context<'_>,
+    part: usize,
+    camera: &str,
+    samples: usize,
+) -> Result<StepResult, ExecError> {
+    let geometry = ctx.geometry[part].clone();
+    let name = geometry.name.clone();
+    let mut result = StepResult::new(vec![name.clone()]);
+    let base_from_camera = ctx.camera_pose(camera)?;
+    let hint = ctx.store.get(&name).and_then(|b| match &b.representation {
+        Representation::Gaussian(g) if b.frame == Frame::Base => Some(*g.mean()),
+        _ => None,
+    });
+    let observation = match ctx.cell(|c| c.observe(camera, &geometry, hint.as_ref())) {
+        Ok(o) => o,
+        Err(error) => return Ok(result.fault(error)),
+    };
+    let camera_from_part = match observation {
+        Observation::Pose {
+            camera_from_part,
+            cov_rot,
+            cov_trans,
+        } => match PoseGaussian::new(camera_from_part, cov_rot, cov_trans) {
+            Ok(g) => g,
+            Err(error) => {
+                return Ok(result.fault(CellError::Device {
+                    message: format!("the camera reported an invalid pose estimate: {error}"),
+                }));
+            }
+        },
+        Observation::PointCloud { .. } => {
+            result.outcome = StepOutcome::NotAvailable {
+                what: "registration of point clouds (the camera sent a point cloud, not a pose estimate)"
+                    .to_string(),
+            };
+            return Ok(result);
+        }
+    };
+    let base_from_part = base_from_camera.compose(&camera_from_part);
+    let dropped = base_from_camera.dropped_cross_covariance(&camera_from_part);
+    result.log.approximations.push(format!(
+        "{name}: first-order propagation through the camera pose; dropped rotation–translation correlation up to {:.2}",
+        dropped.max_correlation
+    ));
+    result.log.approximations.push(format!(
+        "{name}: the camera reported a pose with covariance; samples={samples} are for point clouds and were not drawn"
+    ));
+    if ctx.store.get(&name).is_some() {
+        result.log.approximations.push(format!(
+            "{name}: the earlier belief is replaced, not fused (camera estimates share the hand-eye error)"
+        ));
+    }
+    // What each source contributes, as σ in the part's frame.
+    let only_camera = PoseGaussian::exact(*base_from_camera.mean()).compose(&camera_from_part);
+    let only_hand_eye = base_from_camera.compose(&PoseGaussian::exact(*camera_from_part.mean()));
+    let sigmas = |g: &PoseGaussian| {
+        let s = g.in_part_frame().sigmas();
+        json!({ "trans_m": [s.trans.x, s.trans.y, s.trans.z], "rot_rad": [s.rot.x, s.rot.y, s.rot.z] })
+    };
+    result.details = json!({
+        "camera": camera,
+        "camera_contribution": sigmas(&only_camera),
+        "hand_eye_contribution": sigmas(&only_hand_eye),
+        "dropped_max_correlation": dropped.max_correlation,
+    });
+    ctx.store.set(
+        &name,
+        PartBelief {
+            frame: Frame::Base,
+            representation: Representation::Gaussian(base_from_part),
+        },
+    );
+    Ok(result)
+}
+
+/// `release PART`: open the gripper, retreat, and express the held belief
+/// in the base through the robot's reported tool pose and its positioning
+/// uncertainty.
+pub(super) fn release(ctx: &mut Context<'_>, part: usize) -> Result<StepResult, ExecError> {
+    let name = ctx.geometry[part].name.clone();
+    let mut result = StepResult::new(vec![name.clone()]);
+    let tool = match ctx.cell(|c| c.tool_pose()) {
+        Ok(t) => t,
+        Err(error) => return Ok(result.fault(error)),
+    };
+    let opening = ctx.description.gripper.max_opening_m;
+    if let Err(error) = ctx.cell(|c| c.open_gripper(opening)) {
+        return Ok(result.fault(error));
+    }
+    let retreat = Isometry3::from_parts(
+        Translation3::from(tool.translation.vector + nalgebra::Vector3::z() * ctx.config.retreat_m),
+        tool.rotation,
+    );
+    let speed = ctx
+        .config
+        .free_speed_m_s
+        .min(ctx.description.limits.max_speed_m_s);
+    if let Err(error) = ctx.cell(|c| c.move_to(&retreat, speed)) {
+        return Ok(result.fault(error));
+    }
+    let robot = &ctx.description.robot;
+    let base_from_gripper = PoseGaussian::new(
+        tool,
+        Matrix3::identity() * robot.orientation_sigma_rad.powi(2),
+        Matrix3::identity() * robot.position_sigma_m.powi(2),
+    )
+    .map_err(|e| ExecError::Description(format!("robot positioning uncertainty: {e}")))?;
+    let Some(held) = ctx.store.get(&name).cloned() else {
+        return Err(ExecError::Internal(format!(
+            "release of {name}, which has no belief"
+        )));
+    };
+    let in_base = match held.representation {
+        Representation::Gaussian(gripper_from_part) => {
+            result.log.approximations.push(format!(
+                "{name}: first-order propagation through the tool pose (robot σ {:.2} mm)",
+                robot.position_sigma_m * 1e3
+            ));
+            Representation::Gaussian(base_from_gripper.compose(&gripper_from_part))
+        }
+        Representation::Particles(particles) => {
+            // Each particle through its own draw of the robot's error: exact
+            // in distribution, no linearisation.
+            let tools = base_from_gripper.sample(particles.len(), &mut ctx.rng);
+            let poses: Vec<Isometry3<f64>> = particles
+                .poses()
+                .iter()
+                .zip(tools.poses())
+                .map(|(p, t)| t * p)
+                .collect();
+            let log_weights = particles.weights().log_values().to_vec();
+            Representation::Particles(
+                Particles::from_log_weights(poses, log_weights)
+                    .map_err(|e| ExecError::Internal(e.to_string()))?,
+            )
+        }
+    };
+    ctx.store.set(
+        &name,
+        PartBelief {
+            frame: Frame::Base,
+            representation: in_base,
+        },
+    );
+    result.details = json!({ "tool": crate::exec::trace::PoseRecord::from(&tool), "retreat_m": ctx.config.retreat_m });
+    Ok(result)
+}
+
+/// A step whose estimator has not landed in this build.
+pub(super) fn not_available(subjects: Vec<String>, what: &str) -> StepResult {
+    let mut result = StepResult::new(subjects);
+    result.outcome = StepOutcome::NotAvailable {
+        what: what.to_string(),
+    };
+    result
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cell::faults::FaultInjector;
+    use crate::cell::recorder::Recorder;
+    use crate::cell::scripted::ScriptedCell;
+    use crate::cell::{CallKind, Cell, CellDescription, FeatureGeometry, PartGeometry};
+    use crate::exec::{BeliefStore, ExecConfig};
+    use nalgebra::{UnitQuaternion, Vector3};
+    use rand::SeedableRng;
+
+    fn part() -> PartGeometry {
+        PartGeometry {
+            name: "obj2".to_string(),
+            size: Vector3::new(0.02, 0.05, 0.11),
+            fixed: false,
+            features: Vec::<FeatureGeometry>::new(),
+        }
+    }
+
+    fn held_gaussian() -> PoseGaussian {
+        PoseGaussian::new(
+            Isometry3::translation(0.0, 0.0, 0.03),
+            Matrix3::from_diagonal(&Vector3::new(1e-6, 1e-6, 4e-6)),
+            Matrix3::from_diagonal(&Vector3::new(1e-8, 4e-7, 1e-8)),
+        )
+        .expect("valid")
+    }
+
+    fn with_context<T>(
+        cell: &mut dyn Cell,
+        held: Representation,
+        body: impl FnOnce(&mut Context<'_>) -> T,
+    ) -> T {
+        let description = CellDescription::builtin();
+        let config = ExecConfig::default();
+        let mut store = BeliefStore::new();
+        store.set(
+            "obj2",
+            PartBelief {
+                frame: Frame::Gripper,
+                representation: held,
+            },
+        );
+        let mut ctx = Context {
+            description: &description,
+            config: &config,
+            geometry: vec![part()],
+            store,
+            rng: rand::rngs::StdRng::seed_from_u64(1),
+            cell,
+            cell_wall: 0.0,
+        };
+        body(&mut ctx)
+    }
+
+    fn tool() -> Isometry3<f64> {
+        Isometry3::from_parts(
+            Translation3::new(0.5, 0.1, 0.2),
+            UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI),
+        )
+    }
+
+    #[test]
+    fn release_expresses_a_held_gaussian_in_the_base_through_the_tool_pose() {
+        let mut cell = Recorder::new(ScriptedCell::new().with_tool_pose(tool()));
+        let (result, belief) = with_context(
+            &mut cell,
+            Representation::Gaussian(held_gaussian()),
+            |ctx| {
+                let result = release(ctx, 0).expect("runs");
+                (result, ctx.store.get("obj2").cloned())
+            },
+        );
+        assert!(result.outcome.is_ok());
+        let belief = belief.expect("a belief");
+        assert_eq!(belief.frame, Frame::Base);
+        let Representation::Gaussian(g) = belief.representation else {
+            panic!("a Gaussian stays a Gaussian");
+        };
+        // Hand computation: the tool turned 180° about x maps the held
+        // offset (0, 0, 0.03) to (0, 0, −0.03) below the tool; the robot's
+        // 0.3 mm adds 9e-8 m² on every axis; the rotation about x swaps the
+        // signs of y and z but not the variances.
+        assert!((g.mean().translation.vector - Vector3::new(0.5, 0.1, 0.17)).norm() < 1e-12);
+        let expected = Vector3::new(1e-8 + 9e-8, 4e-7 + 9e-8, 1e-8 + 9e-8);
+        assert!(
+            (g.cov_trans().diagonal() - expected).norm() < 1e-18,
+            "{}",
+            g.cov_trans()
+        );
+        // The commands: read the tool, open, retreat up.
+        let calls: Vec<CallKind> = cell.records().iter().map(|r| r.call).collect();
+        assert_eq!(
+            calls,
+            vec![CallKind::ToolPose, CallKind::OpenGripper, CallKind::MoveTo]
+        );
+    }
+
+    #[test]
+    fn release_keeps_particles_as_particles() {
+        let particles = held_gaussian().sample(2000, &mut rand::rngs::StdRng::seed_from_u64(2));
+        let mut cell = ScriptedCell::new().with_tool_pose(tool());
+        let belief = with_context(&mut cell, Representation::Particles(particles), |ctx| {
+            assert!(release(ctx, 0).expect("runs").outcome.is_ok());
+            ctx.store.get("obj2").cloned()
+        });
+        let Some(PartBelief {
+            frame: Frame::Base,
+            representation: Representation::Particles(p),
+        }) = belief
+        else {
+            panic!("particles in the base expected");
+        };
+        let fitted = p.fit_gaussian().expect("particles");
+        // y: 4e-7 held + 9e-8 robot, within sampling error of 2000 particles.
+        let yy = fitted.cov_trans()[(1, 1)];
+        assert!((yy / 4.9e-7 - 1.0).abs() < 0.1, "{yy}");
+    }
+
+    #[test]
+    fn a_fault_at_each_release_call_is_a_cell_fault_and_the_last_command() {
+        for kind in [CallKind::ToolPose, CallKind::OpenGripper, CallKind::MoveTo] {
+            let faulty = FaultInjector::new(ScriptedCell::new().with_tool_pose(tool())).fail(
+                kind,
+                1,
+                CellError::Device {
+                    message: "e-stop".to_string(),
+                },
+            );
+            let mut cell = Recorder::new(faulty);
+            let result = with_context(
+                &mut cell,
+                Representation::Gaussian(held_gaussian()),
+                |ctx| release(ctx, 0).expect("runs"),
+            );
+            assert!(
+                matches!(result.outcome, StepOutcome::CellFault { .. }),
+                "{kind:?}"
+            );
+            let last = cell.records().last().expect("a call");
+            assert_eq!(last.call, kind, "nothing is commanded after the fault");
+        }
+    }
+}

@@ -1,0 +1,205 @@
+//! The belief store: per part, the frame its belief is in and its
+//! representation, with the automatic conversions between Gaussian and
+//! particles recorded as they happen.
+
+use crate::belief::{FitConfig, FitReport, Fitted, Particles, PoseGaussian};
+use rand::rngs::StdRng;
+use serde::Serialize;
+use std::collections::BTreeMap;
+
+/// The frame a belief is expressed in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Frame {
+    /// The robot base: `base_from_part`.
+    Base,
+    /// The gripper, for a held part: `gripper_from_part`.
+    Gripper,
+}
+
+/// How a belief is represented.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Representation {
+    /// A Gaussian on SO(3) × R³.
+    Gaussian(PoseGaussian),
+    /// Weighted particles; `fit` caches the last fit of them.
+    Particles(Particles),
+}
+
+/// One part's belief.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PartBelief {
+    /// The frame it is in.
+    pub frame: Frame,
+    /// How it is held.
+    pub representation: Representation,
+}
+
+impl PartBelief {
+    /// The representation's name for traces.
+    pub fn kind(&self) -> &'static str {
+        match self.representation {
+            Representation::Gaussian(_) => "gaussian",
+            Representation::Particles(_) => "particles",
+        }
+    }
+}
+
+/// Every part's belief, by part name.
+#[derive(Debug, Clone, Default)]
+pub struct BeliefStore {
+    beliefs: BTreeMap<String, PartBelief>,
+}
+
+impl BeliefStore {
+    /// An empty store: nothing is known.
+    pub fn new() -> BeliefStore {
+        BeliefStore::default()
+    }
+
+    /// The belief about a part, if any.
+    pub fn get(&self, part: &str) -> Option<&PartBelief> {
+        self.beliefs.get(part)
+    }
+
+    /// Replaces the belief about a part.
+    pub fn set(&mut self, part: &str, belief: PartBelief) {
+        self.beliefs.insert(part.to_string(), belief);
+    }
+
+    /// Every part with a belief, by name.
+    pub fn iter(&self) -> impl Iterator<Item = (&String, &PartBelief)> {
+        self.beliefs.iter()
+    }
+
+    /// The belief as a Gaussian, converting particles by a fit when needed;
+    /// the conversion and what it could not represent are recorded.
+    pub fn as_gaussian(
+        &mut self,
+        part: &str,
+        fit: &FitConfig,
+        log: &mut StepLog,
+    ) -> Option<(Frame, PoseGaussian)> {
+        let belief = self.beliefs.get_mut(part)?;
+        match &belief.representation {
+            Representation::Gaussian(g) => Some((belief.frame, g.clone())),
+            Representation::Particles(p) => {
+                let report = p.fit(fit).ok()?;
+                log.conversions
+                    .push(format!("{part}: {} particles -> Gaussian", p.len()));
+                note_fit(part, &report, log);
+                let gaussian = report.single.clone();
+                belief.representation = Representation::Gaussian(gaussian.clone());
+                Some((belief.frame, gaussian))
+            }
+        }
+    }
+
+    /// The belief as `n` particles, sampling a Gaussian when needed.
+    pub fn as_particles(
+        &mut self,
+        part: &str,
+        n: usize,
+        rng: &mut StdRng,
+        log: &mut StepLog,
+    ) -> Option<(Frame, Particles)> {
+        let belief = self.beliefs.get_mut(part)?;
+        match &belief.representation {
+            Representation::Particles(p) => Some((belief.frame, p.clone())),
+            Representation::Gaussian(g) => {
+                let particles = g.sample(n, rng);
+                log.conversions
+                    .push(format!("{part}: Gaussian -> {n} particles"));
+                belief.representation = Representation::Particles(particles.clone());
+                Some((belief.frame, particles))
+            }
+        }
+    }
+}
+
+/// Records what a fit could not represent.
+pub(crate) fn note_fit(part: &str, report: &FitReport, log: &mut StepLog) {
+    let d = &report.diagnostics;
+    if d.spread_beyond_half_pi {
+        log.approximations.push(format!(
+            "{part}: particles spread {:.0}° from their mean (beyond 90°): one Gaussian does not represent them",
+            d.max_geodesic_distance.to_degrees()
+        ));
+    }
+    match &report.fitted {
+        Fitted::Mixture(components) => log.approximations.push(format!(
+            "{part}: particles are multimodal ({}-component mixture by BIC, weights {}); reduced to one Gaussian",
+            components.len(),
+            components
+                .iter()
+                .map(|c| format!("{:.2}", c.weight))
+                .collect::<Vec<_>>()
+                .join("/")
+        )),
+        Fitted::Gaussian(_) if d.bic.len() > 1 => log.approximations.push(format!(
+            "{part}: particles -> Gaussian (mixtures of 2–{} components rejected by BIC)",
+            d.bic.len()
+        )),
+        Fitted::Gaussian(_) => {}
+    }
+}
+
+/// What a step converted and approximated.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct StepLog {
+    /// Representation changes (`obj2: Gaussian -> 5000 particles`).
+    pub conversions: Vec<String>,
+    /// Approximations made (linearisation, dropped correlations, mixtures reduced).
+    pub approximations: Vec<String>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Isometry3, Matrix3, Vector3};
+    use rand::SeedableRng;
+
+    #[test]
+    fn conversions_happen_when_needed_and_are_recorded() {
+        let gaussian = PoseGaussian::new(
+            Isometry3::identity(),
+            Matrix3::identity() * 1e-4,
+            Matrix3::identity() * 1e-6,
+        )
+        .expect("valid");
+        let mut store = BeliefStore::new();
+        store.set(
+            "obj",
+            PartBelief {
+                frame: Frame::Base,
+                representation: Representation::Gaussian(gaussian),
+            },
+        );
+        let mut log = StepLog::default();
+        let mut rng = StdRng::seed_from_u64(4);
+        // Already a Gaussian: nothing to convert.
+        assert!(
+            store
+                .as_gaussian("obj", &FitConfig::default(), &mut log)
+                .is_some()
+        );
+        assert!(log.conversions.is_empty());
+        let (_, particles) = store
+            .as_particles("obj", 3000, &mut rng, &mut log)
+            .expect("belief");
+        assert_eq!(particles.len(), 3000);
+        assert_eq!(log.conversions, vec!["obj: Gaussian -> 3000 particles"]);
+        assert_eq!(store.get("obj").map(PartBelief::kind), Some("particles"));
+        let (_, back) = store
+            .as_gaussian("obj", &FitConfig::default(), &mut log)
+            .expect("belief");
+        assert_eq!(log.conversions[1], "obj: 3000 particles -> Gaussian");
+        assert!(
+            log.approximations[0].contains("rejected by BIC"),
+            "{:?}",
+            log.approximations
+        );
+        assert!((back.cov_trans()[(0, 0)] / 1e-6 - 1.0).abs() < 0.1);
+        let _ = Vector3::<f64>::zeros();
+    }
+}

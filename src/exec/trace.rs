@@ -1,0 +1,424 @@
+//! The trace of a run: per step the outcome, the times, the conversions and
+//! approximations, and every part's belief (with the truth and its NEES when
+//! the cell knows it). Serialised by `run --json` (schema:
+//! `docs/trace.schema.json`) and drawn as the step table of LANGUAGE.md.
+
+use super::store::{Frame, PartBelief, Representation};
+use crate::belief::PoseGaussian;
+use crate::cell::GroundTruth;
+use nalgebra::{Isometry3, Matrix3};
+use serde::Serialize;
+use std::collections::BTreeMap;
+
+/// A pose in the trace: position (m) and unit quaternion (w, x, y, z).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct PoseRecord {
+    /// Position (m).
+    pub xyz_m: [f64; 3],
+    /// Orientation (w, x, y, z).
+    pub quat_wxyz: [f64; 4],
+}
+
+impl From<&Isometry3<f64>> for PoseRecord {
+    fn from(pose: &Isometry3<f64>) -> Self {
+        let q = pose.rotation.quaternion();
+        PoseRecord {
+            xyz_m: [pose.translation.x, pose.translation.y, pose.translation.z],
+            quat_wxyz: [q.w, q.i, q.j, q.k],
+        }
+    }
+}
+
+/// σ per axis of the part's own frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct SigmaRecord {
+    /// σ along the part's x (m).
+    pub x_m: f64,
+    /// σ along the part's y (m).
+    pub y_m: f64,
+    /// σ along the part's z (m).
+    pub z_m: f64,
+    /// σ of the rotation about the part's x (rad).
+    pub rx_rad: f64,
+    /// σ of the rotation about the part's y (rad).
+    pub ry_rad: f64,
+    /// σ of the rotation about the part's z (rad).
+    pub rz_rad: f64,
+}
+
+impl SigmaRecord {
+    /// σ along an axis: 0–2 translation x y z, 3–5 rotation.
+    pub fn get(&self, index: usize) -> f64 {
+        [
+            self.x_m,
+            self.y_m,
+            self.z_m,
+            self.rx_rad,
+            self.ry_rad,
+            self.rz_rad,
+        ][index]
+    }
+}
+
+/// One part's belief after a step.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PartRecord {
+    /// `base` or `gripper`.
+    pub frame: Frame,
+    /// `gaussian` or `particles`.
+    pub representation: &'static str,
+    /// The particle count, for particles.
+    pub particles: Option<usize>,
+    /// The mean pose (for particles: the Karcher mean).
+    pub mean: PoseRecord,
+    /// σ per axis in the part's frame.
+    pub sigma_part_frame: SigmaRecord,
+    /// Rotation covariance in the part's frame (rad²).
+    pub cov_rot_part_frame: [[f64; 3]; 3],
+    /// Translation covariance in the part's frame (m²).
+    pub cov_trans_part_frame: [[f64; 3]; 3],
+    /// √det of the 6×6 covariance (m³·rad³).
+    pub volume: f64,
+    /// The true pose in the belief's frame, when the cell knows it.
+    pub truth: Option<PoseRecord>,
+    /// The NEES of the truth under the belief.
+    pub nees: Option<f64>,
+    /// Its degrees of freedom (the rank of the covariance).
+    pub nees_dof: Option<usize>,
+}
+
+fn rows(m: &Matrix3<f64>) -> [[f64; 3]; 3] {
+    [
+        [m[(0, 0)], m[(0, 1)], m[(0, 2)]],
+        [m[(1, 0)], m[(1, 1)], m[(1, 2)]],
+        [m[(2, 0)], m[(2, 1)], m[(2, 2)]],
+    ]
+}
+
+impl PartRecord {
+    /// The record of a belief, with the truth when known.
+    pub fn of(
+        name: &str,
+        belief: &PartBelief,
+        truth: Option<&dyn GroundTruth>,
+    ) -> Option<PartRecord> {
+        let (gaussian, particles) = match &belief.representation {
+            Representation::Gaussian(g) => (g.clone(), None),
+            Representation::Particles(p) => (p.fit_gaussian().ok()?, Some(p.len())),
+        };
+        Some(PartRecord::from_gaussian(
+            name,
+            belief.frame,
+            &gaussian,
+            particles,
+            truth,
+        ))
+    }
+
+    fn from_gaussian(
+        name: &str,
+        frame: Frame,
+        gaussian: &PoseGaussian,
+        particles: Option<usize>,
+        truth: Option<&dyn GroundTruth>,
+    ) -> PartRecord {
+        let part_frame = gaussian.in_part_frame();
+        let s = part_frame.sigmas();
+        let true_pose = truth.and_then(|t| match frame {
+            Frame::Base => t.part_in_base(name),
+            Frame::Gripper => t.part_in_gripper(name),
+        });
+        let nees = true_pose.map(|t| gaussian.nees(&t));
+        PartRecord {
+            frame,
+            representation: if particles.is_some() {
+                "particles"
+            } else {
+                "gaussian"
+            },
+            particles,
+            mean: PoseRecord::from(gaussian.mean()),
+            sigma_part_frame: SigmaRecord {
+                x_m: s.trans.x,
+                y_m: s.trans.y,
+                z_m: s.trans.z,
+                rx_rad: s.rot.x,
+                ry_rad: s.rot.y,
+                rz_rad: s.rot.z,
+            },
+            cov_rot_part_frame: rows(part_frame.cov_rot()),
+            cov_trans_part_frame: rows(part_frame.cov_trans()),
+            volume: gaussian.volume(),
+            truth: true_pose.as_ref().map(PoseRecord::from),
+            nees: nees.map(|(n, _)| n),
+            nees_dof: nees.map(|(_, d)| d),
+        }
+    }
+}
+
+/// What a step's outcome was. Expected failures are outcomes, not errors.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum StepOutcome {
+    /// The step did what it should.
+    Ok,
+    /// The search pattern covered its region without finding the hole.
+    HoleNotFound {
+        /// The belief mass the pattern covered.
+        covered_mass: f64,
+    },
+    /// A measurement no hypothesis of the belief explains.
+    MeasurementInconsistent {
+        /// What was measured and what was expected.
+        detail: String,
+    },
+    /// The gripper closed on nothing.
+    GraspMissed {
+        /// The finger width (m).
+        width: f64,
+    },
+    /// The cell reported a fault.
+    CellFault {
+        /// The fault.
+        error: String,
+    },
+    /// This build cannot run the step (its estimator has not landed).
+    NotAvailable {
+        /// What is missing.
+        what: String,
+    },
+}
+
+impl StepOutcome {
+    /// True for [`StepOutcome::Ok`].
+    pub fn is_ok(&self) -> bool {
+        matches!(self, StepOutcome::Ok)
+    }
+
+    /// A short word for the table.
+    pub fn word(&self) -> &'static str {
+        match self {
+            StepOutcome::Ok => "ok",
+            StepOutcome::HoleNotFound { .. } => "hole not found",
+            StepOutcome::MeasurementInconsistent { .. } => "inconsistent",
+            StepOutcome::GraspMissed { .. } => "grasp missed",
+            StepOutcome::CellFault { .. } => "cell fault",
+            StepOutcome::NotAvailable { .. } => "not available",
+        }
+    }
+}
+
+/// One step of a run.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct StepRecord {
+    /// 0-based index in the task.
+    pub index: usize,
+    /// The label, if any.
+    pub label: Option<String>,
+    /// The verb.
+    pub verb: &'static str,
+    /// The source line.
+    pub line: usize,
+    /// The step's source text.
+    pub text: String,
+    /// What happened.
+    pub outcome: StepOutcome,
+    /// Cell time the step took (s).
+    pub cell_time_s: f64,
+    /// Wall time spent outside the cell: estimators and conversions (s).
+    pub compute_time_s: f64,
+    /// Representation changes.
+    pub conversions: Vec<String>,
+    /// Approximations made.
+    pub approximations: Vec<String>,
+    /// The parts this step acted on.
+    pub subjects: Vec<String>,
+    /// Every part's belief after the step.
+    pub parts: BTreeMap<String, PartRecord>,
+    /// Step-specific measurements.
+    pub details: serde_json::Value,
+}
+
+/// The result of one expectation.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ExpectationRecord {
+    /// The expectation's text.
+    pub text: String,
+    /// Its line.
+    pub line: usize,
+    /// Whether it held in this run.
+    pub passed: bool,
+    /// The measured value (m, rad, or a fraction), when there was one.
+    pub measured: Option<f64>,
+    /// Why it could not be measured, when it could not.
+    pub note: Option<String>,
+    /// `in P% of runs`, as a fraction.
+    pub min_pass_rate: Option<f64>,
+}
+
+/// How the run ended.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RunOutcome {
+    /// Every step succeeded and every expectation held.
+    Succeeded,
+    /// Every step succeeded; an expectation did not hold.
+    ExpectationFailed,
+    /// A step did not succeed; the run stopped there.
+    StepFailed,
+}
+
+/// A whole run.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Trace {
+    /// The task's name.
+    pub task: String,
+    /// The run's seed.
+    pub seed: u64,
+    /// The cell's name.
+    pub cell: String,
+    /// How it ended.
+    pub outcome: RunOutcome,
+    /// The steps that ran, in order (a failed step is the last).
+    pub steps: Vec<StepRecord>,
+    /// Every expectation, in source order.
+    pub expectations: Vec<ExpectationRecord>,
+}
+
+impl Trace {
+    /// The trace as pretty JSON.
+    pub fn to_json(&self) -> String {
+        serde_json::to_string_pretty(self).unwrap_or_else(|_| "{}".to_string())
+    }
+
+    /// The step table of LANGUAGE.md: one row per step and part it acted
+    /// on, σ in mm and degrees in the part's frame, the shrink of σx and of
+    /// the volume against the step before, the conversions, the outcome and
+    /// the times; then each expectation.
+    pub fn table(&self) -> String {
+        let mut out = String::new();
+        out.push_str(&format!(
+            "{:>2}  {:<34} {:<6} {:<15} {:>6} {:>6} {:>6} {:>6} {:>6} {:>6}  {:>8} {:>8}  {:<14} {:>7} {:>8}\n",
+            "#", "step", "part", "belief", "σx mm", "σy", "σz", "σrx °", "σry", "σrz", "shrink x", "vol", "outcome", "cell s", "compute"
+        ));
+        let mut previous: Option<&BTreeMap<String, PartRecord>> = None;
+        for step in &self.steps {
+            let mut first = true;
+            let subjects: Vec<&String> = if step.subjects.is_empty() {
+                Vec::new()
+            } else {
+                step.subjects.iter().collect()
+            };
+            let step_text: String = step.text.chars().take(34).collect();
+            let tail = format!(
+                "{:<14} {:>7.2} {:>6.2}ms",
+                step.outcome.word(),
+                step.cell_time_s,
+                step.compute_time_s * 1e3
+            );
+            if subjects.is_empty() {
+                out.push_str(&format!(
+                    "{:>2}  {:<34} {:<6} {:<15} {:>73}  {}\n",
+                    step.index + 1,
+                    step_text,
+                    "",
+                    "",
+                    "",
+                    tail
+                ));
+            }
+            for part in subjects {
+                let (index, text) = if first {
+                    ((step.index + 1).to_string(), step_text.clone())
+                } else {
+                    (String::new(), String::new())
+                };
+                match step.parts.get(part) {
+                    Some(record) => {
+                        let s = &record.sigma_part_frame;
+                        let before = previous.and_then(|p| p.get(part));
+                        let shrink_x = before
+                            .map(|b| {
+                                format!("{:.0}%", 100.0 * (1.0 - s.x_m / b.sigma_part_frame.x_m))
+                            })
+                            .unwrap_or_else(|| "—".to_string());
+                        let shrink_v = before
+                            .filter(|b| b.volume > 0.0)
+                            .map(|b| format!("{:.0}%", 100.0 * (1.0 - record.volume / b.volume)))
+                            .unwrap_or_else(|| "—".to_string());
+                        let belief = match record.particles {
+                            Some(n) => format!("{n} particles"),
+                            None => "Gaussian".to_string(),
+                        };
+                        out.push_str(&format!(
+                            "{:>2}  {:<34} {:<6} {:<15} {:>6.2} {:>6.2} {:>6.2} {:>6.3} {:>6.3} {:>6.3}  {:>8} {:>8}  {}\n",
+                            index,
+                            text,
+                            part,
+                            belief,
+                            s.x_m * 1e3,
+                            s.y_m * 1e3,
+                            s.z_m * 1e3,
+                            s.rx_rad.to_degrees(),
+                            s.ry_rad.to_degrees(),
+                            s.rz_rad.to_degrees(),
+                            shrink_x,
+                            shrink_v,
+                            if first { tail.as_str() } else { "" }
+                        ));
+                    }
+                    None => out.push_str(&format!(
+                        "{:>2}  {:<34} {:<6} {:<15} {:>73}  {}\n",
+                        index,
+                        text,
+                        part,
+                        "no belief",
+                        "",
+                        if first { tail.as_str() } else { "" }
+                    )),
+                }
+                first = false;
+            }
+            for line in step.conversions.iter().chain(&step.approximations) {
+                out.push_str(&format!("    ↳ {line}\n"));
+            }
+            if let StepOutcome::CellFault { error } = &step.outcome {
+                out.push_str(&format!("    ↳ cell fault: {error}\n"));
+            }
+            if let StepOutcome::NotAvailable { what } = &step.outcome {
+                out.push_str(&format!("    ↳ not available: {what}\n"));
+            }
+            previous = Some(&step.parts);
+        }
+        if !self.expectations.is_empty() {
+            out.push('\n');
+        }
+        for e in &self.expectations {
+            let measured = match (e.measured, &e.note) {
+                (Some(v), _) => format!("   (measured {})", format_measured(&e.text, v)),
+                (None, Some(note)) => format!("   ({note})"),
+                (None, None) => String::new(),
+            };
+            out.push_str(&format!(
+                "{}  line {:>3}  {}{measured}\n",
+                if e.passed { "PASS" } else { "FAIL" },
+                e.line,
+                e.text
+            ));
+        }
+        out
+    }
+}
+
+/// A measured value in the unit the expectation reads best in.
+fn format_measured(text: &str, value: f64) -> String {
+    if text.contains("shrink") {
+        format!("{:.1}%", value * 100.0)
+    } else if text.contains("sigma(r") {
+        format!("{:.3} deg", value.to_degrees())
+    } else if text.contains("sigma(") {
+        format!("{:.3} mm", value * 1e3)
+    } else {
+        format!("{value}")
+    }
+}

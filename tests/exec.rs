@@ -1,0 +1,230 @@
+//! The executor end to end on scripted cells: beliefs computed by hand, the
+//! trace against its schema, faults at every step kind, and the CLI's `run`
+//! and `test`.
+
+use nalgebra::{Isometry3, Matrix3, Vector3};
+use sigmatask::cell::faults::FaultInjector;
+use sigmatask::cell::recorder::Recorder;
+use sigmatask::cell::scripted::ScriptedCell;
+use sigmatask::cell::{CallKind, Cell, CellDescription, CellError, Observation};
+use sigmatask::exec::{ExecConfig, RunOutcome, StepOutcome, Trace, preflight, run};
+use std::path::Path;
+
+fn bench_task() -> (sigmatask::Compiled, String) {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/exec/locate.task");
+    let source = std::fs::read_to_string(&path).expect("fixture");
+    let compiled = sigmatask::compile(&source, Some(&path));
+    assert!(
+        compiled.diagnostics.is_empty(),
+        "{:?}",
+        compiled.diagnostics
+    );
+    (compiled, source)
+}
+
+fn bench_cell(description: &CellDescription) -> Box<dyn Cell> {
+    sigmatask::cell::open(description, 0).expect("the scripted bench opens")
+}
+
+fn run_bench(cell: &mut dyn Cell) -> Trace {
+    let (compiled, _) = bench_task();
+    let task = compiled.task.as_ref().expect("checks");
+    run(task, &compiled.cell, cell, &ExecConfig::default()).expect("runs")
+}
+
+#[test]
+fn locate_beliefs_are_exactly_the_hand_computed_ones() {
+    let (compiled, _) = bench_task();
+    let mut cell = bench_cell(&compiled.cell);
+    let trace = run_bench(&mut cell);
+    assert_eq!(trace.outcome, RunOutcome::Succeeded, "{}", trace.table());
+    let obj1 = &trace.steps[0].parts["obj1"];
+    // Camera in base: identity rotation at (0.7, 0, 0.7), Σ_R = Σ_t = 1e-6 I.
+    // Part in camera: (0, 0, 1), Σ_R = 4e-6 I, Σ_t = diag(1e-8, 1e-8, 4e-8).
+    // Σ_R = 1e-6 I + 4e-6 I; Σ_t = 1e-6 I + diag(1e-8, 1e-8, 4e-8)
+    //   + [l]x (1e-6 I) [l]xᵀ with the lever l = (0, 0, 1): 1e-6 diag(1, 1, 0).
+    let expected_rot = Matrix3::identity() * 5e-6;
+    let expected_trans = Matrix3::from_diagonal(&Vector3::new(2.01e-6, 2.01e-6, 1.04e-6));
+    for i in 0..3 {
+        for j in 0..3 {
+            assert!((obj1.cov_rot_part_frame[i][j] - expected_rot[(i, j)]).abs() < 1e-18);
+            assert!((obj1.cov_trans_part_frame[i][j] - expected_trans[(i, j)]).abs() < 1e-18);
+        }
+    }
+    assert_eq!(obj1.mean.xyz_m, [0.7, 0.0, 1.7]);
+    // The script's truth is 0.5 mm off in x: NEES = 0.0005² / 2.01e-6.
+    let nees = obj1.nees.expect("the script knows the truth");
+    assert!((nees - 0.0005f64.powi(2) / 2.01e-6).abs() < 1e-12, "{nees}");
+    assert_eq!(obj1.nees_dof, Some(6));
+    // obj2 is turned 90° about z: its own x is the camera's y.
+    let obj2 = &trace.steps[1].parts["obj2"];
+    // In camera axes Σ_t = diag(4e-8, 1e-8, 1e-8); the part's x is the camera's y.
+    // Lever l = (0.1, 0, 1): [l]x (1e-6 I) [l]xᵀ = 1e-6 (|l|² I − l lᵀ), so
+    // yy = 1.01e-6 and xx = 1e-6. Part x = base y: 1e-6 + 1e-8 + 1.01e-6;
+    // part y = base −x: 1e-6 + 4e-8 + 1e-6.
+    assert!((obj2.cov_trans_part_frame[0][0] - (1e-6 + 1e-8 + 1.01e-6)).abs() < 1e-15);
+    assert!((obj2.cov_trans_part_frame[1][1] - (1e-6 + 4e-8 + 1e-6)).abs() < 1e-15);
+}
+
+#[test]
+fn the_trace_validates_against_its_schema() {
+    let (compiled, _) = bench_task();
+    let mut cell = bench_cell(&compiled.cell);
+    let trace = run_bench(&mut cell);
+    let schema: serde_json::Value =
+        serde_json::from_str(include_str!("../docs/trace.schema.json")).expect("schema is JSON");
+    let validator = jsonschema::validator_for(&schema).expect("a valid schema");
+    let instance: serde_json::Value =
+        serde_json::from_str(&trace.to_json()).expect("trace is JSON");
+    let errors: Vec<String> = validator
+        .iter_errors(&instance)
+        .map(|e| format!("{e} at {}", e.instance_path))
+        .collect();
+    assert!(errors.is_empty(), "{errors:#?}");
+    // The schema is strict enough to reject a wrong trace.
+    let mut broken = instance.clone();
+    broken["steps"][0]["parts"]["obj1"]["frame"] = serde_json::json!("table");
+    assert!(!validator.is_valid(&broken));
+}
+
+#[test]
+fn a_fault_at_locate_stops_the_run_with_the_partial_trace_and_no_further_calls() {
+    let (compiled, _) = bench_task();
+    let task = compiled.task.as_ref().expect("checks");
+    for nth in 1..=2 {
+        let error = CellError::Device {
+            message: "camera unplugged".to_string(),
+        };
+        let faulty =
+            FaultInjector::new(bench_cell(&compiled.cell)).fail(CallKind::Observe, nth, error);
+        let mut cell = Recorder::new(faulty);
+        let trace = run(task, &compiled.cell, &mut cell, &ExecConfig::default()).expect("runs");
+        assert_eq!(trace.outcome, RunOutcome::StepFailed);
+        assert_eq!(trace.steps.len(), nth, "the trace stops at the faulty step");
+        assert!(matches!(
+            &trace.steps[nth - 1].outcome,
+            StepOutcome::CellFault { error } if error.contains("camera unplugged")
+        ));
+        // The successful earlier step kept its belief.
+        if nth == 2 {
+            assert!(trace.steps[1].parts.contains_key("obj1"));
+            assert!(!trace.steps[1].parts.contains_key("obj2"));
+        }
+        // The faulty call is the last one the cell saw.
+        let records = cell.records();
+        assert_eq!(records.len(), nth, "no call after the fault");
+        assert!(
+            records
+                .last()
+                .is_some_and(|r| r.response.get("error").is_some())
+        );
+        // Expectations on the steps that did not run fail, they do not vanish.
+        assert!(trace.expectations.iter().any(|e| !e.passed));
+    }
+}
+
+#[test]
+fn an_expectation_that_does_not_hold_fails_the_run() {
+    let source = "task t\npart a = box(20 mm, 50 mm, 110 mm)\nlocate a via camera\nexpect a after locate: sigma(x) <= 1 mm\n";
+    let compiled = sigmatask::compile(source, None);
+    let task = compiled.task.expect("checks");
+    let seen = Observation::Pose {
+        camera_from_part: Isometry3::translation(0.0, 0.0, 1.0),
+        cov_rot: Matrix3::identity() * 1e-6,
+        cov_trans: Matrix3::identity() * 4e-6,
+    };
+    let mut cell = ScriptedCell::new().with_observation("a", seen);
+    let trace = run(&task, &compiled.cell, &mut cell, &ExecConfig::default()).expect("runs");
+    assert_eq!(trace.outcome, RunOutcome::ExpectationFailed);
+    let measured = trace.expectations[0].measured.expect("measured");
+    assert!(measured > 2e-3, "σx ≥ the camera's own 2 mm: {measured}");
+}
+
+#[test]
+fn steps_whose_estimators_have_not_landed_are_refused_before_anything_moves() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tasks/double_pin.task");
+    let source = std::fs::read_to_string(&path).expect("task");
+    let compiled = sigmatask::compile(&source, Some(&path));
+    let task = compiled.task.expect("checks");
+    let refused: Vec<&str> = preflight(&task)
+        .iter()
+        .filter_map(|d| d.primary_span())
+        .map(|s| {
+            source[s.start..s.end]
+                .split_whitespace()
+                .next()
+                .unwrap_or("")
+        })
+        .collect();
+    assert_eq!(refused, vec!["touch", "grasp", "insert"]);
+}
+
+#[test]
+fn run_is_reproducible_from_its_seed() {
+    let (compiled, _) = bench_task();
+    let a = run_bench(&mut bench_cell(&compiled.cell)).to_json();
+    let b = run_bench(&mut bench_cell(&compiled.cell)).to_json();
+    // Compute times differ between runs; everything else is identical.
+    let strip = |s: &str| -> String {
+        s.lines()
+            .filter(|l| !l.contains("compute_time_s"))
+            .collect::<Vec<_>>()
+            .join("\n")
+    };
+    assert_eq!(strip(&a), strip(&b));
+}
+
+fn sigmatask(args: &[&str]) -> (i32, String, String) {
+    let output = std::process::Command::new(env!("CARGO_BIN_EXE_sigmatask"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("the binary runs");
+    (
+        output.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&output.stdout).into_owned(),
+        String::from_utf8_lossy(&output.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn cli_run_prints_the_table_and_writes_the_json() {
+    let json = std::env::temp_dir().join(format!("sigmatask-trace-{}.json", std::process::id()));
+    let json_arg = json.display().to_string();
+    let (code, stdout, stderr) = sigmatask(&[
+        "run",
+        "tests/data/exec/locate.task",
+        "--seed",
+        "3",
+        "--json",
+        &json_arg,
+    ]);
+    assert_eq!(code, 0, "{stdout}{stderr}");
+    assert!(stdout.contains("first: locate obj1 via camera"), "{stdout}");
+    assert!(stdout.contains("PASS  line  13"), "{stdout}");
+    let written: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).expect("written")).expect("JSON");
+    assert_eq!(written["seed"], 3);
+    let _ = std::fs::remove_file(json);
+}
+
+#[test]
+fn cli_run_refuses_what_it_cannot_run_with_exit_status_2() {
+    let (code, stdout, _) = sigmatask(&["run", "tasks/double_pin.task"]);
+    assert_eq!(code, 2);
+    assert!(
+        stdout.contains("sigmatask::exec::not_available"),
+        "{stdout}"
+    );
+}
+
+#[test]
+fn cli_test_counts_expectations_and_ends_with_the_plain_line() {
+    let (code, stdout, stderr) = sigmatask(&["test", "tests/data/exec", "--runs", "4"]);
+    assert_eq!(code, 0, "{stdout}{stderr}");
+    assert!(
+        stdout.lines().any(|l| l == "6 passed, 0 failed"),
+        "{stdout}"
+    );
+    assert!(stdout.contains("4/4 runs"));
+}
