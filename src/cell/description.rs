@@ -154,6 +154,79 @@ pub struct CameraDescription {
     pub cov_rot_rad2: Option<[[f64; 3]; 3]>,
     /// A full translation covariance (m², row-major), instead of `sigma_trans_m`.
     pub cov_trans_m2: Option<[[f64; 3]; 3]>,
+    /// How a simulated camera errs (ignored by other kinds).
+    pub noise: Option<CameraNoiseDescription>,
+}
+
+/// The noise of a simulated 3D camera's pose estimates, in the camera frame
+/// (z along the optical axis). A stereo camera measures depth several times
+/// worse than it measures across the image.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraNoiseDescription {
+    /// σ of the position across the image, x and y (m).
+    pub lateral_sigma_m: f64,
+    /// σ of the position along the optical axis (m).
+    pub depth_sigma_m: f64,
+    /// σ of the rotation about the camera's x, y, z axes (rad).
+    pub rotation_sigma_rad: [f64; 3],
+}
+
+/// Where a simulated part really stands: a distribution the sim draws from
+/// with the run's seed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlacementDescription {
+    /// The part's name in the task.
+    pub part: String,
+    /// Mean position of the part's centre on the table, x and y (m).
+    pub xy_m: [f64; 2],
+    /// Mean yaw about the table's normal (degrees).
+    #[serde(default)]
+    pub yaw_deg: f64,
+    /// σ of each of x and y (m).
+    #[serde(default)]
+    pub sigma_xy_m: f64,
+    /// σ of the yaw (degrees).
+    #[serde(default)]
+    pub sigma_yaw_deg: f64,
+}
+
+/// Physics settings of the simulated cell (see SIMULATION.md for why).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SimDescription {
+    /// Time step (s).
+    pub dt_s: f64,
+    /// Solver substeps per step.
+    pub substeps: usize,
+    /// Contact softness (Hz).
+    pub contact_hz: f64,
+    /// Friction of the table.
+    pub table_friction: f64,
+    /// Friction of the parts.
+    pub part_friction: f64,
+    /// Friction of the gripper pads.
+    pub pad_friction: f64,
+    /// Density of the parts (kg/m³).
+    pub part_density_kg_m3: f64,
+    /// Lateral stiffness of the compliant wrist (N/m).
+    pub wrist_lateral_stiffness_n_m: f64,
+}
+
+impl Default for SimDescription {
+    fn default() -> Self {
+        SimDescription {
+            dt_s: 1e-3,
+            substeps: 8,
+            contact_hz: 1500.0,
+            table_friction: 0.5,
+            part_friction: 0.8,
+            pad_friction: 0.8,
+            part_density_kg_m3: 2700.0,
+            wrist_lateral_stiffness_n_m: 15_000.0,
+        }
+    }
 }
 
 impl CameraDescription {
@@ -197,6 +270,12 @@ pub struct CellDescription {
     /// The cameras.
     #[serde(default, rename = "camera")]
     pub cameras: Vec<CameraDescription>,
+    /// Physics settings, for a simulated cell.
+    #[serde(default)]
+    pub sim: SimDescription,
+    /// True placements of the parts, for a simulated cell.
+    #[serde(default, rename = "placement")]
+    pub placements: Vec<PlacementDescription>,
 }
 
 fn default_robot() -> RobotDescription {
@@ -280,6 +359,8 @@ impl CellDescription {
                 force_sensor: default_force_sensor(),
                 limits: default_limits(),
                 cameras: Vec::new(),
+                sim: SimDescription::default(),
+                placements: Vec::new(),
             }
         })
     }
@@ -353,6 +434,27 @@ impl CellDescription {
             "limits.max_search_radius_m",
             self.limits.max_search_radius_m,
         )?;
+        positive("sim.dt_s", self.sim.dt_s)?;
+        positive("sim.contact_hz", self.sim.contact_hz)?;
+        positive("sim.part_density_kg_m3", self.sim.part_density_kg_m3)?;
+        positive(
+            "sim.wrist_lateral_stiffness_n_m",
+            self.sim.wrist_lateral_stiffness_n_m,
+        )?;
+        if self.sim.substeps == 0 {
+            return Err(invalid("sim.substeps must be at least 1".to_string()));
+        }
+        for f in [
+            self.sim.table_friction,
+            self.sim.part_friction,
+            self.sim.pad_friction,
+        ] {
+            non_negative("a sim friction coefficient", f)?;
+        }
+        for placement in &self.placements {
+            non_negative("placement sigma_xy_m", placement.sigma_xy_m)?;
+            non_negative("placement sigma_yaw_deg", placement.sigma_yaw_deg)?;
+        }
         if self.kind == CellKind::Scripted && self.script.is_none() {
             return Err(invalid(
                 "a scripted cell needs `script = \"FILE.json\"`".to_string(),
@@ -375,6 +477,13 @@ impl CellDescription {
                         "camera `{}`: base_from_camera is not a valid pose",
                         camera.name
                     )));
+                }
+            }
+            if let Some(noise) = &camera.noise {
+                non_negative("camera noise lateral_sigma_m", noise.lateral_sigma_m)?;
+                non_negative("camera noise depth_sigma_m", noise.depth_sigma_m)?;
+                for s in noise.rotation_sigma_rad {
+                    non_negative("camera noise rotation_sigma_rad", s)?;
                 }
             }
             let (cov_rot, cov_trans) = camera.covariances();

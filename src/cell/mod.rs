@@ -21,6 +21,7 @@ pub mod description;
 pub mod faults;
 pub mod recorder;
 pub mod scripted;
+pub mod sim;
 
 pub use description::{CellDescription, CellKind, DescriptionError};
 
@@ -38,7 +39,6 @@ pub enum OpenError {
 /// Opens the cell a description describes. `seed` seeds a simulated cell's
 /// world (its true placements and its sensor noise).
 pub fn open(description: &CellDescription, seed: u64) -> Result<Box<dyn Cell>, OpenError> {
-    let _ = seed;
     match description.kind {
         CellKind::Scripted => {
             let script = description.script.as_ref().ok_or_else(|| {
@@ -48,10 +48,7 @@ pub fn open(description: &CellDescription, seed: u64) -> Result<Box<dyn Cell>, O
             })?;
             Ok(Box::new(scripted::ScriptedCell::load(script)?))
         }
-        CellKind::Sim => Err(OpenError::NotAvailable(format!(
-            "{} is a simulated cell, and the simulated cell has not landed in this build; run against a scripted cell (`kind = \"scripted\"`)",
-            description.name
-        ))),
+        CellKind::Sim => Ok(Box::new(sim::SimCell::new(description, seed))),
         CellKind::Hardware => Err(OpenError::NotAvailable(format!(
             "{} is hardware: the command line links no hardware driver; implement `sigmatask::cell::Cell` for your robot and run the task from Rust (see examples/)",
             description.name
@@ -352,6 +349,14 @@ pub enum CellError {
         /// Measured (N).
         measured: f64,
         /// The limit (N).
+        limit: f64,
+    },
+    /// A speed beyond the safety limit was commanded.
+    #[error("speed limit exceeded: {commanded} m/s commanded (limit {limit} m/s)")]
+    SpeedLimit {
+        /// Commanded (m/s).
+        commanded: f64,
+        /// The limit (m/s).
         limit: f64,
     },
     /// A pose outside the workspace was commanded.

@@ -1,0 +1,657 @@
+//! The simulated cell: a physically simulated assembly cell on rapier3d,
+//! the built-in default. It stands in for the paper's platform (a Denso
+//! VS060 arm, a Robotiq 2F-85 gripper, an ATI Gamma F/T sensor, an Ensenso
+//! N35 3D camera on a tripod) and is the ground truth every belief is
+//! judged against. The only module that imports rapier; `convert.rs` is the
+//! one place that converts between nalgebra and rapier's glam types.
+//!
+//! What is physical and what is modelled:
+//! - parts, table, pins and holes are colliders (holes are compounds of
+//!   convex wedges, so the clearance is physical); the gripper's pads push,
+//!   turn and squeeze parts by contact; a pressed part drops into a hole;
+//! - the wrist is kinematic; the hand hangs on it through a compliant joint
+//!   (lateral springs, z stiff or pressing with a force-limited motor);
+//! - after a closing, the grasped part is welded to the hand where the
+//!   squeeze left it (no slip in the grasp, measured ≤ 1 µm in SIMULATION.md);
+//! - the wrist force sensor reads the force through the compliant joint
+//!   (the motors' law applied to the hand's displacement), tared at the start
+//!   of each contact motion, plus its noise; torque is not modelled (zero);
+//! - the camera reports pose estimates drawn from the covariance it reports
+//!   (in the camera frame: depth worse than lateral), and the camera's true
+//!   pose differs from the described one by a draw from the described
+//!   hand-eye covariance, once per run.
+//!
+//! A run is reproducible from its seed: same seed, same world, same trace.
+
+mod convert;
+mod world;
+
+use crate::cell::description::{CameraDescription, CellDescription};
+use crate::cell::*;
+use nalgebra::{Isometry3, Matrix3, Translation3, UnitQuaternion, Vector3};
+use rand::rngs::StdRng;
+use rand::{RngExt, SeedableRng};
+use std::collections::HashMap;
+use world::{SimWorld, ZMode};
+
+/// Where the tool waits when the cell starts: 0.3 m above the table, pointing down.
+fn park_pose() -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::new(0.4, 0.0, 0.3),
+        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI),
+    )
+}
+
+/// Time one camera acquisition and pose estimation takes (s).
+const OBSERVE_TIME: f64 = 0.5;
+/// The most a closing may take (s).
+const CLOSE_TIMEOUT: f64 = 3.0;
+/// How long a guarded move takes to reach its speed (s).
+const ACCELERATION_TIME: f64 = 0.05;
+
+/// The simulated cell.
+pub struct SimCell {
+    description: CellDescription,
+    rng: StdRng,
+    world: Option<SimWorld>,
+    /// The cameras' true poses in the base.
+    cameras: HashMap<String, Isometry3<f64>>,
+    /// Time spent outside physics steps (camera acquisitions), s.
+    idle: f64,
+    /// The force-sensor bias removed by the last tare (tool frame, N).
+    tare: Vector3<f64>,
+}
+
+fn standard_normal(rng: &mut StdRng) -> Vector3<f64> {
+    Vector3::from_fn(|_, _| rng.sample(rand_distr::StandardNormal))
+}
+
+/// A draw `L z` from a covariance (`L Lᵀ = Σ`, eigen-decomposition).
+fn draw(rng: &mut StdRng, cov: &Matrix3<f64>) -> Vector3<f64> {
+    let eigen = nalgebra::SymmetricEigen::new(*cov);
+    let z = standard_normal(rng);
+    eigen.eigenvectors
+        * eigen
+            .eigenvalues
+            .map(|l| l.max(0.0).sqrt())
+            .component_mul(&z)
+}
+
+/// `pose` moved by a world-side perturbation drawn from the covariances.
+fn perturbed(
+    rng: &mut StdRng,
+    pose: &Isometry3<f64>,
+    cov_rot: &Matrix3<f64>,
+    cov_trans: &Matrix3<f64>,
+) -> Isometry3<f64> {
+    let rot = draw(rng, cov_rot);
+    let trans = draw(rng, cov_trans);
+    Isometry3::from_parts(
+        Translation3::from(pose.translation.vector + trans),
+        UnitQuaternion::from_scaled_axis(rot) * pose.rotation,
+    )
+}
+
+/// The noise covariances of a camera's pose estimates (camera frame).
+fn camera_noise(camera: &CameraDescription) -> (Matrix3<f64>, Matrix3<f64>) {
+    match &camera.noise {
+        Some(noise) => (
+            Matrix3::from_diagonal(&Vector3::from(noise.rotation_sigma_rad).map(|s| s * s)),
+            Matrix3::from_diagonal(&Vector3::new(
+                noise.lateral_sigma_m.powi(2),
+                noise.lateral_sigma_m.powi(2),
+                noise.depth_sigma_m.powi(2),
+            )),
+        ),
+        None => (
+            Matrix3::identity() * 0.005f64.powi(2),
+            Matrix3::identity() * 0.001f64.powi(2),
+        ),
+    }
+}
+
+impl SimCell {
+    /// A simulated cell for a description, with the run's seed.
+    pub fn new(description: &CellDescription, seed: u64) -> SimCell {
+        SimCell {
+            description: description.clone(),
+            rng: StdRng::seed_from_u64(seed ^ 0x5eed_5eed_5eed_5eed),
+            world: None,
+            cameras: HashMap::new(),
+            idle: 0.0,
+            tare: Vector3::zeros(),
+        }
+    }
+
+    fn world(&mut self) -> Result<&mut SimWorld, CellError> {
+        self.world.as_mut().ok_or_else(|| CellError::Device {
+            message: "the simulated cell was not prepared".to_string(),
+        })
+    }
+
+    /// One physics step with the wrist at `target`; a force beyond the safety
+    /// limit is a fault.
+    fn step_to(&mut self, target: &Isometry3<f64>) -> Result<(), CellError> {
+        let limit = self.description.limits.max_force_n;
+        let tare = self.tare;
+        let world = self.world()?;
+        world.set_wrist_target(target);
+        world.step();
+        let force = (world.wrist_force() - tare).norm();
+        if force > limit {
+            return Err(CellError::ForceLimit {
+                measured: force,
+                limit,
+            });
+        }
+        Ok(())
+    }
+
+    fn check_speed(&self, speed: f64) -> Result<(), CellError> {
+        let limit = self.description.limits.max_speed_m_s;
+        if !(speed > 0.0 && speed <= limit) {
+            return Err(CellError::SpeedLimit {
+                commanded: speed,
+                limit,
+            });
+        }
+        Ok(())
+    }
+
+    fn check_workspace(pose: &Isometry3<f64>) -> Result<(), CellError> {
+        let p = pose.translation.vector;
+        if !(p.x > -0.1 && p.x < 1.1 && p.y.abs() < 0.6 && p.z > -0.01 && p.z < 0.8) {
+            return Err(CellError::Workspace {
+                xyz: [p.x, p.y, p.z],
+            });
+        }
+        Ok(())
+    }
+
+    /// Zeroes the force sensor at rest.
+    fn tare_sensor(&mut self) -> Result<(), CellError> {
+        let world = self.world()?;
+        let wrist = world.wrist_pose();
+        for _ in 0..50 {
+            world.set_wrist_target(&wrist);
+            world.step();
+        }
+        self.tare = world.wrist_force();
+        Ok(())
+    }
+
+    fn sensor_wrench(&mut self) -> Result<Wrench, CellError> {
+        let sigma = self.description.force_sensor.force_sigma_n;
+        let tare = self.tare;
+        let force = self.world()?.wrist_force() - tare;
+        let noise = standard_normal(&mut self.rng) * sigma;
+        Ok(Wrench {
+            force: force + noise,
+            torque: Vector3::zeros(),
+        })
+    }
+
+    fn dt(&self) -> f64 {
+        self.description.sim.dt_s
+    }
+
+    /// Default placement of parts without one: a row along y at x = 0.5 m.
+    fn placement(&mut self, index: usize, part: &PartGeometry) -> Isometry3<f64> {
+        let (mean_xy, yaw, sigma_xy, sigma_yaw) = match self
+            .description
+            .placements
+            .iter()
+            .find(|p| p.part == part.name)
+        {
+            Some(p) => (
+                p.xy_m,
+                p.yaw_deg.to_radians(),
+                p.sigma_xy_m,
+                p.sigma_yaw_deg.to_radians(),
+            ),
+            None => (
+                [0.5, -0.15 + 0.1 * index as f64],
+                0.0,
+                0.005,
+                3f64.to_radians(),
+            ),
+        };
+        let noise = standard_normal(&mut self.rng);
+        Isometry3::new(
+            Vector3::new(
+                mean_xy[0] + sigma_xy * noise.x,
+                mean_xy[1] + sigma_xy * noise.y,
+                part.size.z / 2.0,
+            ),
+            Vector3::z() * (yaw + sigma_yaw * noise.z),
+        )
+    }
+}
+
+impl GroundTruth for SimCell {
+    fn part_in_base(&self, part: &str) -> Option<Isometry3<f64>> {
+        self.world.as_ref()?.part_pose(part)
+    }
+
+    fn part_in_gripper(&self, part: &str) -> Option<Isometry3<f64>> {
+        let world = self.world.as_ref()?;
+        match &world.weld {
+            Some((held, _)) if held == part => {
+                Some(world.hand_pose().inverse() * world.part_pose(part)?)
+            }
+            _ => None,
+        }
+    }
+}
+
+impl Cell for SimCell {
+    fn name(&self) -> &str {
+        "sim"
+    }
+
+    fn now(&self) -> f64 {
+        self.world.as_ref().map_or(0.0, |w| w.time) + self.idle
+    }
+
+    fn prepare(&mut self, parts: &[PartGeometry]) -> Result<(), CellError> {
+        let settings = self.description.sim.clone();
+        let mut world = SimWorld::new(&settings, &park_pose());
+        for (index, part) in parts.iter().enumerate() {
+            let pose = self.placement(index, part);
+            world.add_part(part, &pose, &settings);
+        }
+        // The cameras stand where the description says, up to its own
+        // uncertainty: the hand-eye error of this run.
+        for camera in self.description.cameras.clone() {
+            let described = camera
+                .base_from_camera
+                .map(|p| p.isometry())
+                .unwrap_or_else(Isometry3::identity);
+            let (cov_rot, cov_trans) = camera.covariances();
+            let truth = perturbed(&mut self.rng, &described, &cov_rot, &cov_trans);
+            self.cameras.insert(camera.name.clone(), truth);
+        }
+        // Let the parts settle on the table.
+        for _ in 0..200 {
+            world.set_wrist_target(&park_pose());
+            world.step();
+        }
+        self.world = Some(world);
+        Ok(())
+    }
+
+    fn observe(
+        &mut self,
+        camera: &str,
+        part: &PartGeometry,
+        _hint: Option<&Isometry3<f64>>,
+    ) -> Result<Observation, CellError> {
+        let base_from_camera =
+            *self
+                .cameras
+                .get(camera)
+                .ok_or_else(|| CellError::NotSupported {
+                    capability: format!("a camera named `{camera}`"),
+                })?;
+        let description =
+            self.description
+                .camera(camera)
+                .cloned()
+                .ok_or_else(|| CellError::NotSupported {
+                    capability: format!("a camera named `{camera}`"),
+                })?;
+        let truth = self
+            .world()?
+            .part_pose(&part.name)
+            .ok_or_else(|| CellError::Device {
+                message: format!("`{}` is not in the cell", part.name),
+            })?;
+        self.idle += OBSERVE_TIME;
+        let (cov_rot, cov_trans) = camera_noise(&description);
+        let camera_from_part = perturbed(
+            &mut self.rng,
+            &(base_from_camera.inverse() * truth),
+            &cov_rot,
+            &cov_trans,
+        );
+        Ok(Observation::Pose {
+            camera_from_part,
+            cov_rot,
+            cov_trans,
+        })
+    }
+
+    fn calibration_stations(&mut self, camera: &str, n: usize) -> Result<Vec<Station>, CellError> {
+        let base_from_camera =
+            *self
+                .cameras
+                .get(camera)
+                .ok_or_else(|| CellError::NotSupported {
+                    capability: format!("a camera named `{camera}`"),
+                })?;
+        let description =
+            self.description
+                .camera(camera)
+                .cloned()
+                .ok_or_else(|| CellError::NotSupported {
+                    capability: format!("a camera named `{camera}`"),
+                })?;
+        let (cov_rot, cov_trans) = camera_noise(&description);
+        let robot_sigma = self.description.robot.position_sigma_m;
+        let robot_rot = self.description.robot.orientation_sigma_rad;
+        // The pattern rides 0.1 m out along the tool's z.
+        let gripper_from_pattern = Isometry3::translation(0.0, 0.0, 0.1);
+        let mut stations = Vec::with_capacity(n);
+        for _ in 0..n {
+            let position = Vector3::new(
+                self.rng.random_range(0.3..0.6),
+                self.rng.random_range(-0.2..0.2),
+                self.rng.random_range(0.2..0.45),
+            );
+            let tilt = Vector3::new(
+                self.rng.random_range(-0.5..0.5),
+                self.rng.random_range(-0.5..0.5),
+                self.rng.random_range(-1.5..1.5),
+            );
+            let gripper = Isometry3::from_parts(
+                Translation3::from(position),
+                UnitQuaternion::from_scaled_axis(tilt) * park_pose().rotation,
+            );
+            let pattern = base_from_camera.inverse() * gripper * gripper_from_pattern;
+            self.idle += OBSERVE_TIME;
+            stations.push(Station {
+                base_from_gripper: perturbed(
+                    &mut self.rng,
+                    &gripper,
+                    &(Matrix3::identity() * robot_rot * robot_rot),
+                    &(Matrix3::identity() * robot_sigma * robot_sigma),
+                ),
+                camera_from_pattern: perturbed(&mut self.rng, &pattern, &cov_rot, &cov_trans),
+            });
+        }
+        Ok(stations)
+    }
+
+    fn move_to(&mut self, base_from_tool: &Isometry3<f64>, speed: f64) -> Result<(), CellError> {
+        self.check_speed(speed)?;
+        Self::check_workspace(base_from_tool)?;
+        let start = self.world()?.wrist_pose();
+        let distance = (base_from_tool.translation.vector - start.translation.vector).norm();
+        let angle = start.rotation.angle_to(&base_from_tool.rotation);
+        // A minimum-jerk profile whose peak speed is `speed` (rotations at
+        // 1 rad/s): no step in velocity for the compliance to ring on.
+        let duration = 1.875 * (distance / speed).max(angle);
+        let steps = (duration / self.dt()).ceil().max(1.0) as usize;
+        self.tare = Vector3::zeros();
+        self.tare_sensor()?;
+        for i in 1..=steps {
+            let t = i as f64 / steps as f64;
+            let s = t * t * t * (10.0 - 15.0 * t + 6.0 * t * t);
+            let target = start.lerp_slerp(base_from_tool, s);
+            self.step_to(&target)?;
+        }
+        for _ in 0..50 {
+            self.step_to(base_from_tool)?;
+        }
+        Ok(())
+    }
+
+    fn guarded_move(&mut self, motion: &GuardedMove) -> Result<GuardedOutcome, CellError> {
+        self.check_speed(motion.speed)?;
+        self.tare_sensor()?;
+        let start = self.world()?.wrist_pose();
+        let threshold = stop_force(&motion.stop).unwrap_or(f64::INFINITY);
+        let timeout = stop_timeout(&motion.stop).unwrap_or(f64::INFINITY);
+        let direction = motion.direction.into_inner();
+        let dt = self.dt();
+        let t0 = self.now();
+        let mut travelled: f64 = 0.0;
+        let mut elapsed: f64 = 0.0;
+        while travelled < motion.travel {
+            // Up to speed over 50 ms: a step in velocity would read as a force.
+            elapsed += dt;
+            let speed = motion.speed * (elapsed / ACCELERATION_TIME).min(1.0);
+            travelled = (travelled + speed * dt).min(motion.travel);
+            let target = Isometry3::from_parts(
+                Translation3::from(start.translation.vector + direction * travelled),
+                start.rotation,
+            );
+            Self::check_workspace(&target)?;
+            self.step_to(&target)?;
+            let wrench = self.sensor_wrench()?;
+            let hand = self.world()?.hand_pose();
+            // The resisting force along the motion, in the base frame.
+            let resisting = -(hand.rotation * wrench.force).dot(&direction);
+            if resisting > threshold {
+                return Ok(GuardedOutcome::Contact {
+                    base_from_tool: hand,
+                    wrench,
+                    travelled,
+                });
+            }
+            if self.now() - t0 > timeout {
+                return Err(CellError::Timeout {
+                    after: self.now() - t0,
+                    limit: timeout,
+                });
+            }
+        }
+        let hand = self.world()?.hand_pose();
+        Ok(GuardedOutcome::NoContact {
+            base_from_tool: hand,
+        })
+    }
+
+    fn follow_compliant(
+        &mut self,
+        path: &CompliantPath,
+        stop: &StopCondition,
+        cancel: &CancelToken,
+    ) -> Result<PathOutcome, CellError> {
+        self.check_speed(path.speed)?;
+        if path.press_force > self.description.limits.max_force_n {
+            return Err(CellError::ForceLimit {
+                measured: path.press_force,
+                limit: self.description.limits.max_force_n,
+            });
+        }
+        self.tare_sensor()?;
+        let start = self.world()?.wrist_pose();
+        let tool_z = start.rotation * Vector3::z();
+        if tool_z.dot(&path.press_axis.into_inner()) < 0.999 {
+            return Err(CellError::NotSupported {
+                capability: "pressing along an axis other than the tool's z".to_string(),
+            });
+        }
+        self.world()?.set_z_mode(ZMode::Press(path.press_force));
+        let dt = self.dt();
+        let t0 = self.now();
+        // Let the press settle, then measure depth from there.
+        for _ in 0..100 {
+            self.step_to(&start)?;
+        }
+        let reference = self.world()?.hand_pose().translation.vector.dot(&tool_z);
+        let mut wrist = start;
+        let mut outcome = None;
+        'path: for (index, waypoint) in path.waypoints_in_base.iter().enumerate() {
+            // Waypoints are positions in the plane; the wrist keeps its height.
+            let goal = Vector3::new(waypoint.x, waypoint.y, start.translation.z);
+            loop {
+                if cancel.is_cancelled() {
+                    outcome = Some(PathOutcome::Cancelled {
+                        base_from_tool: self.world()?.hand_pose(),
+                    });
+                    break 'path;
+                }
+                let to_goal = goal - wrist.translation.vector;
+                let reached = to_goal.norm() <= path.speed * dt;
+                let next = if reached {
+                    goal
+                } else {
+                    wrist.translation.vector + to_goal.normalize() * path.speed * dt
+                };
+                wrist = Isometry3::from_parts(Translation3::from(next), start.rotation);
+                self.step_to(&wrist)?;
+                let wrench = self.sensor_wrench()?;
+                let hand = self.world()?.hand_pose();
+                let depth = hand.translation.vector.dot(&tool_z) - reference;
+                let elapsed = self.now() - t0;
+                if let Some(reason) = fired(stop, depth, &wrench, elapsed) {
+                    outcome = Some(PathOutcome::Stopped {
+                        at_index: index,
+                        base_from_tool: hand,
+                        wrench,
+                        reason,
+                    });
+                    break 'path;
+                }
+                if reached {
+                    break;
+                }
+            }
+        }
+        let hand = self.world()?.hand_pose();
+        // Back to stiff, with the wrist where the hand is (no jerk).
+        let world = self.world()?;
+        world.set_wrist_target(&hand);
+        world.step();
+        world.set_z_mode(ZMode::Stiff);
+        Ok(outcome.unwrap_or(PathOutcome::Completed {
+            base_from_tool: hand,
+        }))
+    }
+
+    fn wrench(&mut self) -> Result<Wrench, CellError> {
+        self.sensor_wrench()
+    }
+
+    fn tool_pose(&mut self) -> Result<Isometry3<f64>, CellError> {
+        let sigma = self.description.robot.position_sigma_m;
+        let hand = self.world()?.hand_pose();
+        let error = standard_normal(&mut self.rng) * sigma;
+        Ok(Isometry3::from_parts(
+            Translation3::from(hand.translation.vector + error),
+            hand.rotation,
+        ))
+    }
+
+    fn open_gripper(&mut self, width: f64) -> Result<(), CellError> {
+        let wrist = self.world()?.wrist_pose();
+        let world = self.world()?;
+        world.unweld();
+        world.drive_pads(-0.05, 40.0);
+        let target = width.min(world::MAX_OPENING);
+        for _ in 0..2000 {
+            let world = self.world()?;
+            if world.finger_width() >= target - 1e-4 {
+                break;
+            }
+            self.step_to(&wrist)?;
+        }
+        // Hold open without pushing further than asked.
+        self.world()?.drive_pads(0.0, 40.0);
+        Ok(())
+    }
+
+    fn close_gripper(&mut self, speed: f64, force: f64) -> Result<GripOutcome, CellError> {
+        let gripper = &self.description.gripper;
+        if force < gripper.min_force_n || force > gripper.max_force_n {
+            return Err(CellError::ForceLimit {
+                measured: force,
+                limit: gripper.max_force_n,
+            });
+        }
+        let sigma = gripper.width_sigma_m;
+        let wrist = self.world()?.wrist_pose();
+        self.world()?.drive_pads(speed, force);
+        let dt = self.dt();
+        let window = (0.02 / dt).ceil() as usize;
+        let mut history: Vec<f64> = Vec::new();
+        let mut elapsed = 0.0;
+        while elapsed < CLOSE_TIMEOUT {
+            self.step_to(&wrist)?;
+            elapsed += dt;
+            let width = self.world()?.finger_width();
+            history.push(width);
+            if history.len() > window && (history[history.len() - 1 - window] - width).abs() < 1e-6
+            {
+                break;
+            }
+        }
+        // Let the squeeze settle.
+        for _ in 0..100 {
+            self.step_to(&wrist)?;
+        }
+        let world = self.world()?;
+        let width = world.finger_width();
+        let measured = width + sigma * self.rng.sample::<f64, _>(rand_distr::StandardNormal);
+        if width < 1e-3 {
+            return Ok(GripOutcome::Empty { width: measured });
+        }
+        // The part between the pads: the nearest to the TCP.
+        let world = self.world()?;
+        let tcp = world.hand_pose().translation.vector;
+        let held = world
+            .parts
+            .keys()
+            .filter_map(|name| {
+                world
+                    .part_pose(name)
+                    .map(|p| (name.clone(), (p.translation.vector - tcp).xy().norm()))
+            })
+            .filter(|(_, d)| *d < 0.05)
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|(name, _)| name);
+        match held {
+            Some(name) => {
+                self.world()?.weld(&name);
+                Ok(GripOutcome::Holding { width: measured })
+            }
+            None => Ok(GripOutcome::Empty { width: measured }),
+        }
+    }
+
+    fn truth(&self) -> Option<&dyn GroundTruth> {
+        Some(self)
+    }
+}
+
+/// The force threshold of a stop condition, if it has one.
+fn stop_force(stop: &StopCondition) -> Option<f64> {
+    match stop {
+        StopCondition::ForceAbove { newtons } => Some(*newtons),
+        StopCondition::Any(all) => all.iter().filter_map(stop_force).reduce(f64::min),
+        _ => None,
+    }
+}
+
+/// The timeout of a stop condition, if it has one.
+fn stop_timeout(stop: &StopCondition) -> Option<f64> {
+    match stop {
+        StopCondition::Timeout { seconds } => Some(*seconds),
+        StopCondition::Any(all) => all.iter().filter_map(stop_timeout).reduce(f64::min),
+        _ => None,
+    }
+}
+
+/// Which stop condition fires now, if any. `depth` is how far the hand has
+/// sunk along the press axis since the press settled.
+fn fired(stop: &StopCondition, depth: f64, wrench: &Wrench, elapsed: f64) -> Option<StopReason> {
+    match stop {
+        StopCondition::DepthDrop { metres } => {
+            (depth > *metres).then_some(StopReason::DepthDrop { metres: depth })
+        }
+        StopCondition::ForceAbove { newtons } => {
+            let force = wrench.force.norm();
+            (force > *newtons).then_some(StopReason::ForceAbove { newtons: force })
+        }
+        StopCondition::ForceBand { min, max, .. } => {
+            let f = -wrench.force.z;
+            (f >= *min && f <= *max).then_some(StopReason::ForceBand)
+        }
+        StopCondition::Timeout { seconds } => {
+            (elapsed > *seconds).then_some(StopReason::Timeout { seconds: elapsed })
+        }
+        StopCondition::Any(all) => all.iter().find_map(|s| fired(s, depth, wrench, elapsed)),
+    }
+}

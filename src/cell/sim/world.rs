@@ -1,0 +1,811 @@
+//! The physical world of the simulated cell: the table, the parts built
+//! from their declared geometry (holes as compounds of convex pieces, so the
+//! clearance is physical), and the robot's hand: a kinematic wrist, a
+//! compliant joint to the hand (stiff or pressing along the tool's z), and
+//! two pads on prismatic joints driven by force-limited velocity motors.
+//!
+//! Frames: the tool frame (TCP) sits between the pad centres; its z axis is
+//! the approach direction (down for a top grasp) and its x axis the closing
+//! direction of the jaws.
+
+use super::convert;
+use crate::cell::description::SimDescription;
+use crate::cell::{FeatureShape, PartGeometry};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use rapier3d_f64::prelude::*;
+use std::collections::BTreeMap;
+
+/// Pad half-extents (m): 3 mm thick along the closing axis, 20 mm square.
+pub const PAD_HALF: [f64; 3] = [0.003, 0.01, 0.01];
+/// Pad mass (kg): heavy enough for stiff contacts (SIMULATION.md).
+const PAD_MASS: f64 = 0.1;
+/// Hand mass (kg).
+const HAND_MASS: f64 = 0.5;
+/// From the pads to the palm (m).
+const FINGER_LENGTH: f64 = 0.2;
+/// The linkage that makes the left pad mirror the right one (N/m, N·s/m, N).
+const MIRROR_STIFFNESS: f64 = 1e6;
+const MIRROR_DAMPING: f64 = 400.0;
+const MIRROR_MAX_FORCE: f64 = 1000.0;
+/// The widest the pads open, inner face to inner face (m).
+pub const MAX_OPENING: f64 = 0.085;
+/// The z stiffness of the wrist in free motion and guarded moves (N/m).
+const Z_STIFFNESS: f64 = 50_000.0;
+/// Its damping (N·s/m).
+const Z_DAMPING: f64 = 200.0;
+/// The lateral damping of the compliant wrist (N·s/m): ζ ≈ 0.7 for the
+/// hand alone, so a stop does not ring into the next contact motion.
+const LATERAL_DAMPING: f64 = 120.0;
+/// The pressing motor's target speed along the tool's z (m/s) and gain (N·s/m).
+const PRESS_SPEED: f64 = 0.05;
+const PRESS_FACTOR: f64 = 1e4;
+/// Stroke of the compliant z axis (m): how far the hand may sink below the wrist.
+pub const STROKE: f64 = 0.02;
+/// Rounding of pin edges (m): a sharp rim on a polygonal hole edge catches.
+const PIN_ROUNDING: f64 = 0.2e-3;
+/// Pieces of a hole's wall.
+const HOLE_SEGMENTS: usize = 32;
+
+/// How the wrist's z axis behaves.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ZMode {
+    /// A stiff spring holding the hand at the wrist.
+    Stiff,
+    /// Pressing along the tool's z with at most this force (N).
+    Press(f64),
+}
+
+/// A part in the world.
+pub struct SimPart {
+    pub body: RigidBodyHandle,
+}
+
+/// The world and the handles into it.
+pub struct SimWorld {
+    pub physics: PhysicsWorld,
+    pub parts: BTreeMap<String, SimPart>,
+    pub wrist: RigidBodyHandle,
+    pub hand: RigidBodyHandle,
+    pub pads: [RigidBodyHandle; 2],
+    pub compliance: ImpulseJointHandle,
+    pub pad_joints: [ImpulseJointHandle; 2],
+    pub weld: Option<(String, ImpulseJointHandle)>,
+    pub z_mode: ZMode,
+    pub time: f64,
+    lateral_stiffness: f64,
+    /// The left pad's last target (m).
+    mirror_target: f64,
+}
+
+/// The collider friction of each kind of surface, combined by `Min`.
+fn surface(builder: ColliderBuilder, friction: f64) -> ColliderBuilder {
+    builder
+        .friction(friction)
+        .friction_combine_rule(CoefficientCombineRule::Min)
+}
+
+impl SimWorld {
+    /// An empty cell: the table (top at z = 0) and the hand parked at
+    /// `tool` with its pads open.
+    pub fn new(settings: &SimDescription, tool: &Isometry3<f64>) -> SimWorld {
+        let mut physics = PhysicsWorld::new();
+        physics.gravity = Vector::new(0.0, 0.0, -9.81);
+        let p = &mut physics.integration_parameters;
+        p.dt = settings.dt_s;
+        p.num_solver_iterations = settings.substeps;
+        p.length_unit = 0.01;
+        p.contact_recycling = false;
+        p.contact_softness = SpringCoefficients::new(settings.contact_hz, 1.0);
+        p.static_contact_softness = SpringCoefficients::new(settings.contact_hz, 1.0);
+        // At length_unit 0.01 the default cap on corrective velocity is
+        // 3 cm/s, which lets a 50 N grip sink the pads into the box.
+        p.normalized_max_corrective_velocity = 1.0 / p.length_unit;
+        p.friction_in_bias_pass = false;
+
+        let table = physics
+            .bodies
+            .insert(RigidBodyBuilder::fixed().translation(Vector::new(0.5, 0.0, -0.02)));
+        physics.colliders.insert_with_parent(
+            surface(
+                ColliderBuilder::cuboid(0.6, 0.6, 0.02),
+                settings.table_friction,
+            )
+            .build(),
+            table,
+            &mut physics.bodies,
+        );
+
+        let tool_pose = convert::pose(tool);
+        let wrist = physics.bodies.insert(
+            RigidBodyBuilder::kinematic_position_based()
+                .pose(tool_pose)
+                .can_sleep(false),
+        );
+        // The hand's mass sits at the TCP, where the compliant joint acts: a
+        // lever between the two couples the lateral springs to the rotation
+        // lock and the simulation goes unstable.
+        let hand = physics.bodies.insert(
+            RigidBodyBuilder::dynamic()
+                .pose(tool_pose)
+                .gravity_scale(0.0)
+                .can_sleep(false)
+                .additional_mass_properties(MassProperties::new(
+                    Vector::ZERO,
+                    HAND_MASS,
+                    Vector::splat(HAND_MASS * 0.01),
+                ))
+                .angular_damping(5.0),
+        );
+        // The palm sits at the end of 200 mm fingers (tool −z), above any
+        // part the pads can reach; only the pads touch the world.
+        physics.colliders.insert_with_parent(
+            surface(ColliderBuilder::cuboid(0.05, 0.015, 0.015), 0.5)
+                .translation(Vector::new(
+                    0.0,
+                    0.0,
+                    -(PAD_HALF[2] + FINGER_LENGTH + 0.015),
+                ))
+                .density(0.0)
+                .build(),
+            hand,
+            &mut physics.bodies,
+        );
+        let mut pads = [hand; 2];
+        let mut pad_joints = Vec::new();
+        for (i, side) in [-1.0f64, 1.0].into_iter().enumerate() {
+            let offset = side * (MAX_OPENING / 2.0 + PAD_HALF[0]);
+            let start = tool_pose * Pose::from_translation(Vector::new(offset, 0.0, 0.0));
+            let pad = physics.bodies.insert(
+                RigidBodyBuilder::dynamic()
+                    .pose(start)
+                    .gravity_scale(0.0)
+                    .can_sleep(false),
+            );
+            physics.colliders.insert_with_parent(
+                surface(
+                    ColliderBuilder::cuboid(PAD_HALF[0], PAD_HALF[1], PAD_HALF[2]),
+                    settings.pad_friction,
+                )
+                .mass(PAD_MASS)
+                .build(),
+                pad,
+                &mut physics.bodies,
+            );
+            // The pad slides along the tool's x; the joint coordinate is the
+            // pad centre's distance from the TCP, side-signed.
+            let joint = PrismaticJointBuilder::new(Vector::X * side)
+                .local_anchor1(Vector::ZERO)
+                .local_anchor2(Vector::new(0.0, 0.0, 0.0))
+                .limits([PAD_HALF[0], MAX_OPENING / 2.0 + PAD_HALF[0]])
+                .contacts_enabled(false)
+                .build();
+            let mut joint: GenericJoint = joint.into();
+            joint.set_local_anchor2(Vector::ZERO);
+            joint.set_local_anchor1(Vector::ZERO);
+            let handle = physics.impulse_joints.insert(hand, pad, joint, true);
+            pads[i] = pad;
+            pad_joints.push(handle);
+        }
+        let compliance = physics.impulse_joints.insert(
+            wrist,
+            hand,
+            compliant_joint(settings.wrist_lateral_stiffness_n_m, ZMode::Stiff),
+            true,
+        );
+        let mut world = SimWorld {
+            physics,
+            parts: BTreeMap::new(),
+            wrist,
+            hand,
+            pads,
+            compliance,
+            pad_joints: [pad_joints[0], pad_joints[1]],
+            weld: None,
+            z_mode: ZMode::Stiff,
+            time: 0.0,
+            lateral_stiffness: settings.wrist_lateral_stiffness_n_m,
+            mirror_target: f64::INFINITY,
+        };
+        // Held open until told otherwise.
+        world.drive_pads(-0.05, 40.0);
+        world
+    }
+
+    /// Adds a part standing at `pose` (its frame at the box centre).
+    pub fn add_part(
+        &mut self,
+        geometry: &PartGeometry,
+        pose: &Isometry3<f64>,
+        settings: &SimDescription,
+    ) {
+        let builder = if geometry.fixed {
+            RigidBodyBuilder::fixed()
+        } else {
+            RigidBodyBuilder::dynamic().can_sleep(false)
+        };
+        let body = self
+            .physics
+            .bodies
+            .insert(builder.pose(convert::pose(pose)));
+        let density = settings.part_density_kg_m3;
+        for collider in part_colliders(geometry) {
+            self.physics.colliders.insert_with_parent(
+                surface(collider, settings.part_friction)
+                    .density(density)
+                    .build(),
+                body,
+                &mut self.physics.bodies,
+            );
+        }
+        self.parts.insert(geometry.name.clone(), SimPart { body });
+    }
+
+    /// Advances the world by one step. The left pad follows the mirror of
+    /// the right pad, like the linkage of a parallel gripper, so a squeeze
+    /// centres the part between them.
+    pub fn step(&mut self) {
+        let coordinate = self.pad_offsets()[1];
+        if (coordinate - self.mirror_target).abs() > 1e-7 {
+            self.mirror_target = coordinate;
+            if let Some(joint) = self
+                .physics
+                .impulse_joints
+                .get_mut(self.pad_joints[0], false)
+            {
+                joint
+                    .data
+                    .set_motor_model(JointAxis::LinX, MotorModel::ForceBased)
+                    .set_motor_position(
+                        JointAxis::LinX,
+                        coordinate,
+                        MIRROR_STIFFNESS,
+                        MIRROR_DAMPING,
+                    )
+                    .set_motor_max_force(JointAxis::LinX, MIRROR_MAX_FORCE);
+            }
+        }
+        self.physics.step();
+        self.time += self.physics.integration_parameters.dt;
+    }
+
+    /// Each pad centre's distance from the TCP along the closing axis (m).
+    fn pad_offsets(&self) -> [f64; 2] {
+        let hand = self.physics.bodies[self.hand].position();
+        let local = |pad: RigidBodyHandle| {
+            hand.inverse_transform_point(self.physics.bodies[pad].position().translation)
+                .x
+        };
+        [-local(self.pads[0]), local(self.pads[1])]
+    }
+
+    /// The wrist (commanded tool) pose.
+    pub fn wrist_pose(&self) -> Isometry3<f64> {
+        convert::from_pose(self.physics.bodies[self.wrist].position())
+    }
+
+    /// The hand (actual tool) pose.
+    pub fn hand_pose(&self) -> Isometry3<f64> {
+        convert::from_pose(self.physics.bodies[self.hand].position())
+    }
+
+    /// Sets where the wrist will be after the next step.
+    pub fn set_wrist_target(&mut self, target: &Isometry3<f64>) {
+        self.physics.bodies[self.wrist].set_next_kinematic_position(convert::pose(target));
+    }
+
+    /// A part's pose.
+    pub fn part_pose(&self, name: &str) -> Option<Isometry3<f64>> {
+        self.parts
+            .get(name)
+            .map(|p| convert::from_pose(self.physics.bodies[p.body].position()))
+    }
+
+    /// Switches the wrist's z axis between stiff and pressing.
+    pub fn set_z_mode(&mut self, mode: ZMode) {
+        if self.z_mode == mode {
+            return;
+        }
+        self.z_mode = mode;
+        if let Some(joint) = self.physics.impulse_joints.get_mut(self.compliance, true) {
+            joint.data = compliant_joint(self.lateral_stiffness, mode);
+        }
+    }
+
+    /// Drives the gripper at `speed` (m/s per pad, positive closes) with at
+    /// most `force` (N): the right pad's velocity motor sets the force, the
+    /// left pad mirrors it.
+    pub fn drive_pads(&mut self, speed: f64, force: f64) {
+        if let Some(joint) = self
+            .physics
+            .impulse_joints
+            .get_mut(self.pad_joints[1], true)
+        {
+            // The joint coordinate grows as the pad opens.
+            joint
+                .data
+                .set_motor_velocity(JointAxis::LinX, -speed, 1e6)
+                .set_motor_max_force(JointAxis::LinX, force);
+        }
+    }
+
+    /// The distance between the pads' inner faces (m).
+    pub fn finger_width(&self) -> f64 {
+        let [left, right] = self.pad_offsets();
+        left + right - 2.0 * PAD_HALF[0]
+    }
+
+    /// The force the hand exerts on the wrist through the compliant joint,
+    /// in the tool frame (N): what a wrist force sensor reads. Rapier's joint
+    /// impulses leave out the motors, so the force is the motors' own law
+    /// applied to the hand's displacement and velocity relative to the wrist
+    /// (springs `k Δ + c Δv` laterally; on z the spring, or the pressing
+    /// motor's saturated velocity law).
+    pub fn wrist_force(&self) -> Vector3<f64> {
+        let wrist = &self.physics.bodies[self.wrist];
+        let hand = &self.physics.bodies[self.hand];
+        let to_tool = convert::from_rotation(wrist.rotation().inverse());
+        let delta = to_tool
+            * (convert::from_vector(hand.translation())
+                - convert::from_vector(wrist.translation()));
+        let velocity =
+            to_tool * (convert::from_vector(hand.linvel()) - convert::from_vector(wrist.linvel()));
+        let (k, c) = (self.lateral_stiffness, LATERAL_DAMPING);
+        let fx = k * delta.x + c * velocity.x;
+        let fy = k * delta.y + c * velocity.y;
+        let fz = match self.z_mode {
+            ZMode::Stiff => Z_STIFFNESS * delta.z + Z_DAMPING * velocity.z,
+            ZMode::Press(max) => {
+                // The motor pushes the hand along +z; the hand pushes back on
+                // the wrist with the same force.
+                -(PRESS_FACTOR * (PRESS_SPEED - velocity.z)).clamp(-max, max)
+            }
+        };
+        Vector3::new(fx, fy, fz)
+    }
+
+    /// Welds `part` to the hand where it is (the grasp holds without slip).
+    pub fn weld(&mut self, part: &str) {
+        let Some(body) = self.parts.get(part).map(|p| p.body) else {
+            return;
+        };
+        let hand = *self.physics.bodies[self.hand].position();
+        let part_pose = *self.physics.bodies[body].position();
+        let relative = hand.inverse() * part_pose;
+        let joint = FixedJointBuilder::new()
+            .local_frame1(relative)
+            .local_frame2(Pose::IDENTITY)
+            .contacts_enabled(false)
+            .build();
+        let handle = self
+            .physics
+            .impulse_joints
+            .insert(self.hand, body, joint, true);
+        self.weld = Some((part.to_string(), handle));
+    }
+
+    /// Removes the weld, if any.
+    pub fn unweld(&mut self) {
+        if let Some((_, handle)) = self.weld.take() {
+            self.physics.impulse_joints.remove(handle, true);
+        }
+    }
+}
+
+/// The joint between the kinematic wrist and the hand: rotations locked,
+/// lateral translations as force-based springs (a remote-centre-compliance
+/// device at the tip), z stiff or pressing.
+fn compliant_joint(lateral_stiffness: f64, mode: ZMode) -> GenericJoint {
+    let mut joint = GenericJointBuilder::new(JointAxesMask::ANG_AXES)
+        .limits(JointAxis::LinX, [-0.005, 0.005])
+        .limits(JointAxis::LinY, [-0.005, 0.005])
+        .limits(JointAxis::LinZ, [-0.005, STROKE])
+        .contacts_enabled(false)
+        .build();
+    for axis in [JointAxis::LinX, JointAxis::LinY] {
+        joint
+            .set_motor_model(axis, MotorModel::ForceBased)
+            .set_motor_position(axis, 0.0, lateral_stiffness, LATERAL_DAMPING)
+            .set_motor_max_force(axis, 200.0);
+    }
+    match mode {
+        ZMode::Stiff => {
+            joint
+                .set_motor_model(JointAxis::LinZ, MotorModel::ForceBased)
+                .set_motor_position(JointAxis::LinZ, 0.0, Z_STIFFNESS, Z_DAMPING)
+                .set_motor_max_force(JointAxis::LinZ, 200.0);
+        }
+        ZMode::Press(force) => {
+            joint
+                .set_motor_model(JointAxis::LinZ, MotorModel::ForceBased)
+                .set_motor_velocity(JointAxis::LinZ, PRESS_SPEED, PRESS_FACTOR)
+                .set_motor_max_force(JointAxis::LinZ, force);
+        }
+    }
+    joint
+}
+
+/// The colliders of a part, in its frame: the box (with holes cut as
+/// convex pieces) and its pins.
+pub fn part_colliders(geometry: &PartGeometry) -> Vec<ColliderBuilder> {
+    let half = geometry.size / 2.0;
+    let mut colliders = Vec::new();
+    let holes: Vec<_> = geometry
+        .features
+        .iter()
+        .filter(|f| f.shape == FeatureShape::Hole)
+        .collect();
+    if holes.is_empty() {
+        colliders.push(ColliderBuilder::cuboid(half.x, half.y, half.z));
+    } else {
+        // Holes open on the top or bottom face; all of one face's holes
+        // share one layer as deep as the deepest.
+        let mut pieces: Vec<(Pose, SharedShape)> = Vec::new();
+        let (mut low, mut high) = (-half.z, half.z);
+        for face in [-1.0f64, 1.0] {
+            let on_face: Vec<_> = holes
+                .iter()
+                .filter(|h| (h.position.z * face) > 0.0)
+                .collect();
+            if on_face.is_empty() {
+                continue;
+            }
+            let depth = on_face
+                .iter()
+                .map(|h| h.length)
+                .fold(0.0, f64::max)
+                .min(geometry.size.z);
+            let (z0, z1) = if face > 0.0 {
+                (half.z - depth, half.z)
+            } else {
+                (-half.z, -half.z + depth)
+            };
+            if face > 0.0 {
+                high = z0;
+            } else {
+                low = z1;
+            }
+            let circles: Vec<(f64, f64, f64)> = on_face
+                .iter()
+                .map(|h| (h.position.x, h.position.y, h.radius))
+                .collect();
+            pieces.extend(holed_layer(half.x, half.y, z0, z1, &circles));
+        }
+        if high > low {
+            let centre = Vector::new(0.0, 0.0, 0.5 * (low + high));
+            pieces.push((
+                Pose::from_translation(centre),
+                SharedShape::cuboid(half.x, half.y, 0.5 * (high - low)),
+            ));
+        }
+        colliders.push(ColliderBuilder::compound(pieces));
+    }
+    for pin in geometry
+        .features
+        .iter()
+        .filter(|f| f.shape == FeatureShape::Pin)
+    {
+        let direction = if pin.position.z >= 0.0 { 1.0 } else { -1.0 };
+        let centre = pin.position + Vector3::z() * direction * pin.length / 2.0;
+        // Cylinders are y-aligned: turn them to the part's z.
+        let turn = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2);
+        let pose = Isometry3::from_parts(Translation3::from(centre), turn);
+        let rounding = PIN_ROUNDING.min(pin.radius / 4.0);
+        colliders.push(
+            ColliderBuilder::round_cylinder(
+                pin.length / 2.0 - rounding,
+                pin.radius - rounding,
+                rounding,
+            )
+            .position(convert::pose(&pose)),
+        );
+    }
+    colliders
+}
+
+/// A layer `z0..z1` of the rectangle `±hx × ±hy` with round holes cut out:
+/// around each hole a square of convex wedge pieces whose inner faces are
+/// tangent to the circle, and the rest of the rectangle as cuboids.
+fn holed_layer(
+    hx: f64,
+    hy: f64,
+    z0: f64,
+    z1: f64,
+    circles: &[(f64, f64, f64)],
+) -> Vec<(Pose, SharedShape)> {
+    let mut pieces = Vec::new();
+    // The square around each hole: the wall, at least 1 mm, within the box.
+    let squares: Vec<(f64, f64, f64, f64)> = circles
+        .iter()
+        .map(|&(cx, cy, r)| {
+            let reach = (r + 0.004)
+                .min(hx - cx.abs())
+                .min(hy - cy.abs())
+                .max(r + 1e-3);
+            (cx - reach, cx + reach, cy - reach, cy + reach)
+        })
+        .collect();
+    // Rectangle minus squares: cuboids on the grid of all square edges.
+    let mut xs = vec![-hx, hx];
+    let mut ys = vec![-hy, hy];
+    for &(x0, x1, y0, y1) in &squares {
+        xs.extend([x0.max(-hx), x1.min(hx)]);
+        ys.extend([y0.max(-hy), y1.min(hy)]);
+    }
+    xs.sort_by(f64::total_cmp);
+    ys.sort_by(f64::total_cmp);
+    xs.dedup_by(|a, b| (*a - *b).abs() < 1e-12);
+    ys.dedup_by(|a, b| (*a - *b).abs() < 1e-12);
+    let hz = 0.5 * (z1 - z0);
+    let zc = 0.5 * (z0 + z1);
+    for wx in xs.windows(2) {
+        for wy in ys.windows(2) {
+            let (mx, my) = (0.5 * (wx[0] + wx[1]), 0.5 * (wy[0] + wy[1]));
+            let inside = squares
+                .iter()
+                .any(|&(x0, x1, y0, y1)| mx > x0 && mx < x1 && my > y0 && my < y1);
+            if inside || wx[1] - wx[0] < 1e-9 || wy[1] - wy[0] < 1e-9 {
+                continue;
+            }
+            pieces.push((
+                Pose::from_translation(Vector::new(mx, my, zc)),
+                SharedShape::cuboid(0.5 * (wx[1] - wx[0]), 0.5 * (wy[1] - wy[0]), hz),
+            ));
+        }
+    }
+    // The wall around each hole: wedges of the square beyond the tangent.
+    for (&(cx, cy, r), &(x0, x1, y0, y1)) in circles.iter().zip(&squares) {
+        let step = std::f64::consts::TAU / HOLE_SEGMENTS as f64;
+        for k in 0..HOLE_SEGMENTS {
+            let (a0, a1) = (k as f64 * step, (k + 1) as f64 * step);
+            let mut outline: Vec<(f64, f64)> = Vec::new();
+            // The inner chord: the segment of the tangent at the wedge's
+            // middle angle between the wedge's two rays.
+            let corner = r / (0.5 * step).cos();
+            outline.push((cx + corner * a0.cos(), cy + corner * a0.sin()));
+            outline.push((cx + corner * a1.cos(), cy + corner * a1.sin()));
+            // Where the rays leave the square, and the square corners between.
+            for a in [a0, a1] {
+                outline.push(ray_exit(cx, cy, a, (x0, x1, y0, y1)));
+            }
+            for (qx, qy) in [(x0, y0), (x1, y0), (x1, y1), (x0, y1)] {
+                let angle = (qy - cy).atan2(qx - cx).rem_euclid(std::f64::consts::TAU);
+                if angle > a0 && angle < a1 {
+                    outline.push((qx, qy));
+                }
+            }
+            let points: Vec<Vector> = outline
+                .iter()
+                .flat_map(|&(x, y)| [Vector::new(x, y, z0), Vector::new(x, y, z1)])
+                .collect();
+            if let Some(shape) = SharedShape::convex_hull(&points) {
+                pieces.push((Pose::IDENTITY, shape));
+            }
+        }
+    }
+    pieces
+}
+
+/// Where the ray from `(cx, cy)` at `angle` leaves the rectangle.
+fn ray_exit(cx: f64, cy: f64, angle: f64, (x0, x1, y0, y1): (f64, f64, f64, f64)) -> (f64, f64) {
+    let (dx, dy) = (angle.cos(), angle.sin());
+    let mut t = f64::INFINITY;
+    if dx > 1e-12 {
+        t = t.min((x1 - cx) / dx);
+    }
+    if dx < -1e-12 {
+        t = t.min((x0 - cx) / dx);
+    }
+    if dy > 1e-12 {
+        t = t.min((y1 - cy) / dy);
+    }
+    if dy < -1e-12 {
+        t = t.min((y0 - cy) / dy);
+    }
+    (cx + t * dx, cy + t * dy)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cell::FeatureGeometry;
+
+    fn settings() -> SimDescription {
+        SimDescription::default()
+    }
+
+    /// Tool pointing down (z down), at `xyz`.
+    fn top_grasp(xyz: Vector3<f64>, yaw: f64) -> Isometry3<f64> {
+        Isometry3::from_parts(
+            Translation3::from(xyz),
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw)
+                * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI),
+        )
+    }
+
+    fn block(name: &str, fixed: bool) -> PartGeometry {
+        PartGeometry {
+            name: name.to_string(),
+            size: Vector3::new(0.02, 0.05, 0.11),
+            fixed,
+            features: Vec::new(),
+        }
+    }
+
+    fn yaw(pose: &Isometry3<f64>) -> f64 {
+        let r = pose.rotation.to_rotation_matrix();
+        r[(1, 0)].atan2(r[(0, 0)])
+    }
+
+    /// Squeezes a box standing at `yaw0` (deg), `offset` (m) off the jaws'
+    /// centre, with 20 mm pads at 30 N; returns the box pose and the width.
+    fn squeeze(yaw0: f64, offset: f64) -> (Isometry3<f64>, f64, Isometry3<f64>) {
+        let s = settings();
+        let tool = top_grasp(Vector3::new(0.5, 0.0, 0.03), 0.0);
+        let mut world = SimWorld::new(&s, &tool);
+        let start = Isometry3::new(
+            Vector3::new(0.5 + offset, 0.0, 0.055),
+            Vector3::z() * yaw0.to_radians(),
+        );
+        world.add_part(&block("b", false), &start, &s);
+        for _ in 0..200 {
+            world.set_wrist_target(&tool);
+            world.step();
+        }
+        world.drive_pads(0.03, 30.0);
+        for _ in 0..2500 {
+            world.set_wrist_target(&tool);
+            world.step();
+        }
+        (
+            world.part_pose("b").expect("the box"),
+            world.finger_width(),
+            world.hand_pose(),
+        )
+    }
+
+    #[test]
+    fn a_squeezed_box_turns_to_face_alignment_and_ends_centred() {
+        for (yaw0, offset) in [(30.0, 0.0), (10.0, 0.005), (40.0, -0.008), (-25.0, 0.003)] {
+            let (pose, width, hand) = squeeze(yaw0, offset);
+            let residual = yaw(&pose).to_degrees();
+            let aligned = residual.abs().min((residual.abs() - 180.0).abs());
+            let centre = hand.inverse() * pose;
+            let tilt = (pose.rotation * Vector3::z())
+                .angle(&Vector3::z())
+                .to_degrees();
+            assert!(aligned < 0.1, "from {yaw0}°: {residual}° left");
+            assert!(
+                centre.translation.x.abs() < 0.1e-3,
+                "from {offset} m: {} m off centre",
+                centre.translation.x
+            );
+            assert!((width - 0.02).abs() < 0.05e-3, "width {width}");
+            assert!(tilt < 0.5, "tilted {tilt}°");
+        }
+    }
+
+    fn pinned_block() -> PartGeometry {
+        PartGeometry {
+            features: vec![FeatureGeometry {
+                name: "p1".into(),
+                shape: FeatureShape::Pin,
+                position: Vector3::new(0.0, 0.0, 0.055),
+                radius: 0.004,
+                length: 0.03,
+            }],
+            ..block("obj1", true)
+        }
+    }
+
+    fn holed_block() -> PartGeometry {
+        PartGeometry {
+            features: vec![FeatureGeometry {
+                name: "h1".into(),
+                shape: FeatureShape::Hole,
+                position: Vector3::new(0.0, 0.0, -0.055),
+                radius: 0.0045,
+                length: 0.03,
+            }],
+            ..block("obj2", false)
+        }
+    }
+
+    /// Presses obj2's hole onto obj1's pin from `offset` (m) off the axis with
+    /// `force` (N) for `seconds`; returns how far obj2's bottom is above
+    /// the pin tip (negative: on the pin) and the sensor force.
+    fn press(offset: f64, force: f64, seconds: f64) -> (f64, Vector3<f64>) {
+        let s = settings();
+        let tip = 0.14;
+        let obj2_pose = Isometry3::translation(0.5 + offset, 0.0, tip + 0.001 + 0.055);
+        let tool = top_grasp(obj2_pose.translation.vector - Vector3::z() * 0.025, 0.0);
+        let mut world = SimWorld::new(&s, &tool);
+        world.add_part(
+            &pinned_block(),
+            &Isometry3::translation(0.5, 0.0, 0.055),
+            &s,
+        );
+        world.add_part(&holed_block(), &obj2_pose, &s);
+        world.weld("obj2");
+        for _ in 0..100 {
+            world.set_wrist_target(&tool);
+            world.step();
+        }
+        world.set_z_mode(ZMode::Press(force));
+        for _ in 0..(seconds / s.dt_s) as usize {
+            world.set_wrist_target(&tool);
+            world.step();
+        }
+        let bottom = world.part_pose("obj2").expect("obj2").translation.z - 0.055;
+        (bottom - tip, world.wrist_force())
+    }
+
+    #[test]
+    fn a_peg_a_quarter_millimetre_off_drops_in_under_5_newtons() {
+        let (height, _) = press(0.25e-3, 5.0, 1.0);
+        assert!(
+            height < -0.005,
+            "obj2's bottom is {height} m above the pin tip"
+        );
+    }
+
+    #[test]
+    fn a_peg_far_off_stays_on_the_surface() {
+        let (height, force) = press(1.5e-3, 5.0, 0.5);
+        assert!(height.abs() < 0.05e-3, "penetration or lift {height} m");
+        assert!((-force.z - 5.0).abs() < 0.5, "sensor {force}");
+    }
+
+    #[test]
+    fn the_sensor_reads_the_contact_force_the_solver_applies() {
+        // A plain box pressed on the table (convex on convex, where contact
+        // impulses read right): the table pushes with press + weight.
+        let s = settings();
+        let box_pose = Isometry3::translation(0.5, 0.0, 0.0551);
+        let tool = top_grasp(box_pose.translation.vector, 0.0);
+        let mut world = SimWorld::new(&s, &tool);
+        world.add_part(&block("b", false), &box_pose, &s);
+        world.weld("b");
+        world.set_z_mode(ZMode::Press(5.0));
+        for _ in 0..800 {
+            world.set_wrist_target(&tool);
+            world.step();
+        }
+        let body = world.parts["b"].body;
+        let collider = world.physics.bodies[body].colliders()[0];
+        let contact: f64 = world
+            .physics
+            .narrow_phase
+            .contact_pairs_with(collider)
+            .map(|pair| pair.total_impulse().z.abs())
+            .sum::<f64>()
+            / s.dt_s;
+        let weight = 0.02 * 0.05 * 0.11 * 2700.0 * 9.81;
+        let sensor = -world.wrist_force().z;
+        assert!(
+            (contact - weight - sensor).abs() < 0.5,
+            "table {contact} N, weight {weight} N, sensor {sensor} N"
+        );
+    }
+
+    #[test]
+    fn the_sensor_reads_a_held_weight() {
+        let s = settings();
+        let tool = top_grasp(Vector3::new(0.5, 0.0, 0.3), 0.0);
+        let mut world = SimWorld::new(&s, &tool);
+        let part = block("w", false);
+        world.add_part(&part, &Isometry3::translation(0.5, 0.0, 0.3), &s);
+        world.weld("w");
+        for _ in 0..2000 {
+            world.set_wrist_target(&tool);
+            world.step();
+        }
+        let mass = 0.02 * 0.05 * 0.11 * 2700.0;
+        // Down is the tool's +z.
+        let force = world.wrist_force();
+        assert!(
+            (force.z - mass * 9.81).abs() < 0.01 * mass * 9.81,
+            "{force}"
+        );
+        assert!(force.xy().norm() < 1e-3, "{force}");
+    }
+}

@@ -1,0 +1,169 @@
+//! The simulated cell through the `Cell` trait, as the executor uses it.
+
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use sigmatask::cell::description::PlacementDescription;
+use sigmatask::cell::{
+    Cell, CellDescription, FeatureGeometry, GripOutcome, GuardedMove, GuardedOutcome, Observation,
+    PartGeometry, StopCondition,
+};
+
+fn block(name: &str, fixed: bool) -> PartGeometry {
+    PartGeometry {
+        name: name.to_string(),
+        size: Vector3::new(0.02, 0.05, 0.11),
+        fixed,
+        features: Vec::<FeatureGeometry>::new(),
+    }
+}
+
+fn down_at(x: f64, y: f64, z: f64) -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::new(x, y, z),
+        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI),
+    )
+}
+
+fn cell_with(placements: Vec<PlacementDescription>, seed: u64) -> Box<dyn Cell> {
+    let mut description = CellDescription::builtin();
+    description.placements = placements;
+    sigmatask::cell::open(&description, seed).expect("the sim opens")
+}
+
+#[test]
+fn a_guarded_move_stops_within_a_fifth_of_a_millimetre_of_first_contact() {
+    let mut cell = cell_with(Vec::new(), 1);
+    cell.prepare(&[]).expect("prepares");
+    // Pads 10 mm below the TCP: they touch the table when the TCP is at 10 mm.
+    cell.move_to(&down_at(0.3, 0.2, 0.03), 0.1).expect("moves");
+    let outcome = cell
+        .guarded_move(&GuardedMove {
+            direction: -Vector3::z_axis(),
+            travel: 0.05,
+            speed: 0.005,
+            stop: StopCondition::ForceAbove { newtons: 0.4 },
+        })
+        .expect("no fault");
+    let GuardedOutcome::Contact {
+        base_from_tool,
+        wrench,
+        ..
+    } = outcome
+    else {
+        panic!("the table is there: {outcome:?}");
+    };
+    let error = (base_from_tool.translation.z - 0.01).abs();
+    assert!(error < 0.2e-3, "stopped {error} m from first contact");
+    assert!(wrench.force.norm() > 0.4);
+}
+
+#[test]
+fn a_guarded_move_into_free_space_reports_no_contact() {
+    let mut cell = cell_with(Vec::new(), 2);
+    cell.prepare(&[]).expect("prepares");
+    cell.move_to(&down_at(0.3, 0.2, 0.2), 0.1).expect("moves");
+    let outcome = cell
+        .guarded_move(&GuardedMove {
+            direction: -Vector3::z_axis(),
+            travel: 0.02,
+            speed: 0.01,
+            stop: StopCondition::ForceAbove { newtons: 0.4 },
+        })
+        .expect("no fault");
+    assert!(
+        matches!(outcome, GuardedOutcome::NoContact { .. }),
+        "{outcome:?}"
+    );
+}
+
+#[test]
+fn closing_on_a_turned_box_aligns_it_and_reads_its_width() {
+    let placement = PlacementDescription {
+        part: "b".to_string(),
+        xy_m: [0.5, 0.0],
+        yaw_deg: 30.0,
+        sigma_xy_m: 0.0,
+        sigma_yaw_deg: 0.0,
+    };
+    let mut cell = cell_with(vec![placement], 3);
+    cell.prepare(&[block("b", false)]).expect("prepares");
+    // Above the box first, then straight down around it.
+    cell.move_to(&down_at(0.5, 0.0, 0.2), 0.1).expect("moves");
+    cell.move_to(&down_at(0.5, 0.0, 0.03), 0.05).expect("moves");
+    let grip = cell.close_gripper(0.03, 30.0).expect("no fault");
+    let GripOutcome::Holding { width } = grip else {
+        panic!("the box is between the pads: {grip:?}");
+    };
+    assert!((width - 0.02).abs() < 1e-3, "width {width}");
+    let held = cell
+        .truth()
+        .and_then(|t| t.part_in_gripper("b"))
+        .expect("held");
+    // The box's short side (x) now lies along the closing axis.
+    let axis = held.rotation * Vector3::x();
+    assert!(axis.x.abs() > 0.9999, "box x in the gripper: {axis}");
+    assert!(
+        held.translation.x.abs() < 0.2e-3,
+        "off centre {}",
+        held.translation.x
+    );
+}
+
+#[test]
+fn runs_are_reproducible_from_the_seed() {
+    let observe = |seed: u64| {
+        let mut cell = cell_with(Vec::new(), seed);
+        cell.prepare(&[block("obj1", true)]).expect("prepares");
+        let seen = cell
+            .observe("camera", &block("obj1", true), None)
+            .expect("sees it");
+        let truth = cell
+            .truth()
+            .and_then(|t| t.part_in_base("obj1"))
+            .expect("truth");
+        let Observation::Pose {
+            camera_from_part, ..
+        } = seen
+        else {
+            panic!("a pose estimate");
+        };
+        (camera_from_part, truth)
+    };
+    assert_eq!(observe(7), observe(7));
+    assert_ne!(observe(7).1, observe(8).1);
+}
+
+#[test]
+fn located_beliefs_in_the_sim_are_honest() {
+    // The truth's NEES under the located belief averages its 6 degrees of
+    // freedom, and the truth lies in the 95 % region (χ²₆ ≤ 12.59) as often
+    // as it should: over 200 seeded runs.
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tasks/perception.task");
+    let source = std::fs::read_to_string(&path).expect("task");
+    let compiled = sigmatask::compile(&source, Some(&path));
+    let task = compiled.task.expect("checks");
+    let (mut total, mut inside, mut count) = (0.0, 0, 0);
+    for seed in 0..200 {
+        let mut cell = sigmatask::cell::open(&compiled.cell, seed).expect("opens");
+        let config = sigmatask::exec::ExecConfig {
+            seed,
+            ..Default::default()
+        };
+        let trace = sigmatask::exec::run(&task, &compiled.cell, &mut cell, &config).expect("runs");
+        for part in ["obj1", "obj2"] {
+            let record = &trace.steps[1].parts[part];
+            let nees = record.nees.expect("the sim knows the truth");
+            assert_eq!(record.nees_dof, Some(6));
+            total += nees;
+            inside += usize::from(nees <= 12.59);
+            count += 1;
+        }
+    }
+    let mean = total / count as f64;
+    let rate = inside as f64 / count as f64;
+    println!(
+        "mean NEES {mean:.2} over {count} beliefs; inside the 95 % region {:.1} %",
+        rate * 100.0
+    );
+    assert!((mean - 6.0).abs() < 0.6, "mean NEES {mean}");
+    assert!((0.90..=0.98).contains(&rate), "coverage {rate}");
+}
