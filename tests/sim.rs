@@ -167,3 +167,37 @@ fn located_beliefs_in_the_sim_are_honest() {
     assert!((mean - 6.0).abs() < 0.6, "mean NEES {mean}");
     assert!((0.90..=0.98).contains(&rate), "coverage {rate}");
 }
+
+#[path = "common/search.rs"]
+mod search;
+
+#[test]
+fn a_spiral_pressed_onto_the_pin_finds_the_hole() {
+    // 1.5 mm off, beyond the 0.5 mm clearance: the part rests on the pin
+    // until the spiral brings the hole over it.
+    let (mut cell, pin) = search::pressed_on_the_pin(1.5e-3, 11);
+    let start = cell.now();
+    let outcome = search::search(
+        cell.as_mut(),
+        search::spiral([pin[0], pin[1] + 1.5e-3], 0.5e-3, 3e-3),
+        5.0,
+        60.0,
+    );
+    let sigmatask::cell::PathOutcome::Stopped {
+        reason,
+        base_from_tool,
+        ..
+    } = outcome
+    else {
+        panic!("the hole is within the spiral: {outcome:?}");
+    };
+    assert!(
+        matches!(reason, sigmatask::cell::StopReason::DepthDrop { .. }),
+        "{reason:?}"
+    );
+    let lateral = ((base_from_tool.translation.x - pin[0]).powi(2)
+        + (base_from_tool.translation.y - pin[1]).powi(2))
+    .sqrt();
+    assert!(lateral < 0.6e-3, "found {lateral} m from the pin axis");
+    println!("found after {:.1} s of cell time", cell.now() - start);
+}

@@ -217,9 +217,9 @@ pub struct SimDescription {
 impl Default for SimDescription {
     fn default() -> Self {
         SimDescription {
-            dt_s: 1e-3,
+            dt_s: 2e-3,
             substeps: 8,
-            contact_hz: 1500.0,
+            contact_hz: 800.0,
             table_friction: 0.5,
             part_friction: 0.8,
             pad_friction: 0.8,
