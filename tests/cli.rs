@@ -1,4 +1,4 @@
-//! The command line, run as a user runs it.
+//! The command line, run as a user runs it: `check`, `run`, `test`.
 
 use std::process::Command;
 
@@ -47,4 +47,46 @@ fn a_missing_file_is_exit_status_2_with_a_message() {
     assert!(stderr.contains("cannot read no/such/file.task"), "{stderr}");
     assert!(stdout.contains("1 file unreadable"), "{stdout}");
     assert!(!stderr.contains("panicked"));
+}
+
+#[test]
+fn cli_run_prints_the_table_and_writes_the_json() {
+    let json = std::env::temp_dir().join(format!("sigmatask-trace-{}.json", std::process::id()));
+    let json_arg = json.display().to_string();
+    let (code, stdout, stderr) = sigmatask(&[
+        "run",
+        "tests/data/exec/locate.task",
+        "--seed",
+        "3",
+        "--json",
+        &json_arg,
+    ]);
+    assert_eq!(code, 0, "{stdout}{stderr}");
+    assert!(stdout.contains("first: locate obj1 via camera"), "{stdout}");
+    assert!(stdout.contains("PASS  line  13"), "{stdout}");
+    let written: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).expect("written")).expect("JSON");
+    assert_eq!(written["seed"], 3);
+    let _ = std::fs::remove_file(json);
+}
+
+#[test]
+fn cli_run_refuses_what_it_cannot_run_with_exit_status_2() {
+    let (code, stdout, _) = sigmatask(&["run", "tasks/double_pin.task"]);
+    assert_eq!(code, 2);
+    assert!(
+        stdout.contains("sigmatask::exec::not_available"),
+        "{stdout}"
+    );
+}
+
+#[test]
+fn cli_test_counts_expectations_and_ends_with_the_plain_line() {
+    let (code, stdout, stderr) = sigmatask(&["test", "tests/data/exec", "--runs", "4"]);
+    assert_eq!(code, 0, "{stdout}{stderr}");
+    assert!(
+        stdout.lines().any(|l| l == "6 passed, 0 failed"),
+        "{stdout}"
+    );
+    assert!(stdout.contains("4/4 runs"));
 }

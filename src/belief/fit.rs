@@ -4,7 +4,7 @@
 //! by BIC) and a report of what the fit could not represent.
 
 use super::covariance::sqrt_psd;
-use super::particles::{LogWeights, normal_vector, tangent};
+use super::particles::{normal_vector, tangent};
 use super::planar::PlanarParticles;
 use super::so3::{exp, log};
 use super::{BeliefError, Particles, PoseGaussian};
@@ -533,7 +533,7 @@ fn choose_mixture(
     // A deterministic subsample (systematic, offset ½) keeps EM's cost
     // bounded and its result reproducible.
     let n = config.em_points.min(particles.len()).max(1);
-    let indices = systematic_fixed(particles.weights(), n);
+    let indices = particles.weights().systematic_with_offset(n, 0.5);
     let subsample: Vec<Isometry3<f64>> = indices.iter().map(|&i| particles.poses()[i]).collect();
     let raw = tangent_points(&subsample, mean);
     // Standardise; coordinates without spread become zero.
@@ -616,22 +616,4 @@ fn choose_mixture(
     }
     components.sort_by(|a, b| b.weight.total_cmp(&a.weight));
     Some(Fitted::Mixture(components))
-}
-
-/// Systematic resampling with the fixed offset ½: deterministic.
-fn systematic_fixed(weights: &LogWeights, n: usize) -> Vec<usize> {
-    let w = weights.normalized();
-    let step = 1.0 / n as f64;
-    let mut target = 0.5 * step;
-    let (mut cumulative, mut i) = (w.first().copied().unwrap_or(0.0), 0);
-    let mut out = Vec::with_capacity(n);
-    for _ in 0..n {
-        while target > cumulative && i + 1 < w.len() {
-            i += 1;
-            cumulative += w[i];
-        }
-        out.push(i);
-        target += step;
-    }
-    out
 }

@@ -178,13 +178,19 @@ impl LogWeights {
     /// assert_eq!(picks.iter().filter(|&&i| i == 1).count(), 3);
     /// ```
     pub fn systematic_indices<R: Rng + ?Sized>(&self, n: usize, rng: &mut R) -> Vec<usize> {
+        self.systematic_with_offset(n, rng.random::<f64>())
+    }
+
+    /// Systematic resampling with a given offset in `[0, 1)` (in units of
+    /// the step `1/n`): deterministic, for subsampling without a seed.
+    pub(crate) fn systematic_with_offset(&self, n: usize, offset: f64) -> Vec<usize> {
         let weights = self.normalized();
         let mut indices = Vec::with_capacity(n);
         if weights.is_empty() || n == 0 {
             return indices;
         }
         let step = 1.0 / n as f64;
-        let mut target = rng.random::<f64>() * step;
+        let mut target = offset * step;
         let mut cumulative = weights[0];
         let mut i = 0;
         for _ in 0..n {

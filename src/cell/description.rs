@@ -521,3 +521,37 @@ impl CellDescription {
         self.cameras.iter().find(|c| c.name == name)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_builtin_description_loads_as_written() {
+        // `builtin()` falls back to defaults only if its own file is broken:
+        // this test keeps that path dead.
+        let cell =
+            CellDescription::from_toml(include_str!("../../tasks/cells/builtin.toml"), "builtin")
+                .expect("the built-in description is valid");
+        assert_eq!(cell, CellDescription::builtin());
+        assert!(cell.cameras[0].noise.is_some());
+        assert_eq!(cell.placements.len(), 2);
+    }
+
+    #[test]
+    fn every_shipped_description_loads() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tasks/cells");
+        for entry in std::fs::read_dir(dir).expect("tasks/cells").flatten() {
+            let path = entry.path();
+            if path.extension().is_some_and(|e| e == "toml") {
+                CellDescription::load(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            }
+        }
+    }
+
+    #[test]
+    fn a_typo_in_a_key_is_an_error_not_a_default() {
+        let text = "name = \"c\"\n[gripper]\nmax_openning_m = 0.05\n";
+        assert!(CellDescription::from_toml(text, "c.toml").is_err());
+    }
+}

@@ -191,6 +191,16 @@ impl SimCell {
         })
     }
 
+    /// A camera's true pose and its description.
+    fn camera(&self, name: &str) -> Result<(Isometry3<f64>, CameraDescription), CellError> {
+        let missing = || CellError::NotSupported {
+            capability: format!("a camera named `{name}`"),
+        };
+        let pose = *self.cameras.get(name).ok_or_else(missing)?;
+        let description = self.description.camera(name).cloned().ok_or_else(missing)?;
+        Ok((pose, description))
+    }
+
     fn dt(&self) -> f64 {
         self.description.sim.dt_s
     }
@@ -286,20 +296,7 @@ impl Cell for SimCell {
         part: &PartGeometry,
         _hint: Option<&Isometry3<f64>>,
     ) -> Result<Observation, CellError> {
-        let base_from_camera =
-            *self
-                .cameras
-                .get(camera)
-                .ok_or_else(|| CellError::NotSupported {
-                    capability: format!("a camera named `{camera}`"),
-                })?;
-        let description =
-            self.description
-                .camera(camera)
-                .cloned()
-                .ok_or_else(|| CellError::NotSupported {
-                    capability: format!("a camera named `{camera}`"),
-                })?;
+        let (base_from_camera, description) = self.camera(camera)?;
         let truth = self
             .world()?
             .part_pose(&part.name)
@@ -322,20 +319,7 @@ impl Cell for SimCell {
     }
 
     fn calibration_stations(&mut self, camera: &str, n: usize) -> Result<Vec<Station>, CellError> {
-        let base_from_camera =
-            *self
-                .cameras
-                .get(camera)
-                .ok_or_else(|| CellError::NotSupported {
-                    capability: format!("a camera named `{camera}`"),
-                })?;
-        let description =
-            self.description
-                .camera(camera)
-                .cloned()
-                .ok_or_else(|| CellError::NotSupported {
-                    capability: format!("a camera named `{camera}`"),
-                })?;
+        let (base_from_camera, description) = self.camera(camera)?;
         let (cov_rot, cov_trans) = camera_noise(&description);
         let robot_sigma = self.description.robot.position_sigma_m;
         let robot_rot = self.description.robot.orientation_sigma_rad;
