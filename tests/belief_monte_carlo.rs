@@ -32,6 +32,21 @@ fn pose(translation: [f64; 3], rotation: [f64; 3]) -> Isometry3<f64> {
     )
 }
 
+/// `n` draws of the product `A · B` of independent draws of `a` and `b`.
+fn composed_samples(
+    a: &PoseGaussian,
+    b: &PoseGaussian,
+    n: usize,
+    r: &mut StdRng,
+) -> Vec<Isometry3<f64>> {
+    let (pa, pb) = (a.sample(n, r), b.sample(n, r));
+    pa.poses()
+        .iter()
+        .zip(pb.poses())
+        .map(|(x, y)| x * y)
+        .collect()
+}
+
 /// Second moments of the world-side perturbations of `poses` about `mean`.
 fn empirical(poses: &[Isometry3<f64>], mean: &Isometry3<f64>) -> (Matrix3<f64>, Matrix3<f64>) {
     let n = poses.len() as f64;
@@ -74,13 +89,7 @@ fn compose_first_order_within_2_percent() {
     let (a, b) = chain(1.0);
     let predicted = a.compose(&b);
     let mut r = rng(1);
-    let (pa, pb) = (a.sample(SAMPLES, &mut r), b.sample(SAMPLES, &mut r));
-    let composed: Vec<_> = pa
-        .poses()
-        .iter()
-        .zip(pb.poses())
-        .map(|(x, y)| x * y)
-        .collect();
+    let composed = composed_samples(&a, &b, SAMPLES, &mut r);
     let (rot, trans) = empirical(&composed, predicted.mean());
     let (e_rot, e_trans) = (
         relative_frobenius(predicted.cov_rot(), &rot),
@@ -116,13 +125,7 @@ fn fourth_order_beats_first_order_at_large_rotations() {
     let (first, fourth) = (a.compose(&b), a.compose_fourth_order(&b));
     let mut r = rng(3);
     let n = 400_000;
-    let (pa, pb) = (a.sample(n, &mut r), b.sample(n, &mut r));
-    let composed: Vec<_> = pa
-        .poses()
-        .iter()
-        .zip(pb.poses())
-        .map(|(x, y)| x * y)
-        .collect();
+    let composed = composed_samples(&a, &b, n, &mut r);
     let (rot, _) = empirical(&composed, first.mean());
     let (e1, e4) = (
         relative_frobenius(first.cov_rot(), &rot),
