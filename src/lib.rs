@@ -100,7 +100,7 @@ pub fn compile_in(source: &str, task_path: Option<&Path>, cell_path: Option<&Pat
         let folder = task_path
             .and_then(Path::parent)
             .unwrap_or_else(|| Path::new(""));
-        match cell::CellDescription::load(&folder.join(&path)) {
+        match cell::CellDescription::load_as(&folder.join(&path), &path) {
             Ok(loaded) => cell = loaded,
             Err(error) => diagnostics.push(
                 diagnostic::Diagnostic::error(check::codes::cell_file, error.to_string())

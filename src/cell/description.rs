@@ -503,7 +503,13 @@ impl CellDescription {
 
     /// Reads and validates a description file.
     pub fn load(path: &Path) -> Result<CellDescription, DescriptionError> {
-        let shown = path.display().to_string();
+        CellDescription::load_as(path, &path.display().to_string())
+    }
+
+    /// Like [`load`](Self::load), naming the file `shown` in errors (the
+    /// path as the user wrote it, not as it was resolved).
+    pub fn load_as(path: &Path, shown: &str) -> Result<CellDescription, DescriptionError> {
+        let shown = shown.to_string();
         let text = std::fs::read_to_string(path).map_err(|source| DescriptionError::Read {
             path: shown.clone(),
             source,
