@@ -43,6 +43,7 @@ pub mod cell;
 pub mod check;
 pub mod diagnostic;
 pub mod exec;
+pub mod search;
 pub mod suggest;
 pub mod syntax;
 

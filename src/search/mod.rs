@@ -1,0 +1,14 @@
+//! Search patterns fitted to the belief.
+//!
+//! Consumes planar beliefs (a mean and a 2×2 covariance, or samples) of
+//! where a hole lies relative to its pin; produces search regions
+//! ([`Ellipse`], fitted with clarabel for sampled beliefs), search paths
+//! ([`pattern::Pattern`]) and their analysis (expected search length, mass
+//! covered, largest gap, the lower bound). Uses nalgebra and clarabel; knows
+//! nothing of the language, the executor or any cell.
+
+pub mod pattern;
+pub mod region;
+
+pub use pattern::{Coverage, Pattern, PatternKind};
+pub use region::{Ellipse, RegionError};

@@ -1,0 +1,191 @@
+//! Search patterns against their own claims: no gaps on a fine grid, the
+//! predicted expected length against a Monte Carlo of hole positions, the
+//! circular spiral against its closed form, the fitted pattern against the
+//! lower bound, and the clarabel-fitted region against the analytic one.
+
+use nalgebra::{Matrix2, Vector2};
+use rand::SeedableRng;
+use rand::rngs::StdRng;
+use sigmatask::search::pattern::{circular_expected_length, lower_bound_length};
+use sigmatask::search::region::coverage_region;
+use sigmatask::search::{Ellipse, Pattern};
+
+const W: f64 = 5e-4;
+
+fn belief(ratio: f64) -> Matrix2<f64> {
+    // σ2 = 0.5 mm, σ1 = ratio σ2, the major axis turned 30°.
+    let (s1, s2) = (0.5e-3 * ratio, 0.5e-3);
+    let r = nalgebra::Rotation2::new(30f64.to_radians());
+    r.matrix() * Matrix2::new(s1 * s1, 0.0, 0.0, s2 * s2) * r.matrix().transpose()
+}
+
+fn brute_force_gap(pattern: &Pattern) -> f64 {
+    let region = &pattern.region;
+    let n = 120;
+    let mut worst: f64 = 0.0;
+    for i in 0..=n {
+        for j in 0..=n {
+            let u = Vector2::new(
+                region.major * (2.0 * i as f64 / n as f64 - 1.0),
+                region.minor * (2.0 * j as f64 / n as f64 - 1.0),
+            );
+            let p = region.to_plane(u);
+            if !region.contains(p) {
+                continue;
+            }
+            let d = pattern
+                .waypoints
+                .iter()
+                .map(|q| (q - p).norm())
+                .fold(f64::INFINITY, f64::min);
+            worst = worst.max(d);
+        }
+    }
+    worst
+}
+
+#[test]
+fn patterns_leave_no_gap_and_cover_the_region_mass() {
+    for ratio in [1.0, 2.0, 4.0, 8.0] {
+        let cov = belief(ratio);
+        let region = Ellipse::sigma(Vector2::new(0.01, -0.02), &cov, 3.0);
+        for pattern in [
+            Pattern::circular(region, W),
+            Pattern::elliptical(region, &cov, W),
+        ] {
+            let gap = brute_force_gap(&pattern);
+            assert!(
+                gap <= 0.51 * W,
+                "{:?} at σ1/σ2 = {ratio}: gap {gap}",
+                pattern.kind
+            );
+            let coverage = pattern.coverage(&cov);
+            assert!(coverage.largest_gap <= 0.51 * W);
+            // 3σ holds 1 − e^(−9/2) = 98.89 % of a planar Gaussian.
+            assert!(
+                (coverage.covered_mass - 0.9889).abs() < 0.005,
+                "{}",
+                coverage.covered_mass
+            );
+        }
+    }
+}
+
+#[test]
+fn predicted_expected_lengths_match_monte_carlo_within_5_percent() {
+    let mut rng = StdRng::seed_from_u64(9);
+    for ratio in [1.0, 4.0, 8.0] {
+        let cov = belief(ratio);
+        let region = Ellipse::sigma(Vector2::zeros(), &cov, 3.0);
+        for pattern in [
+            Pattern::circular(region, W),
+            Pattern::elliptical(region, &cov, W),
+        ] {
+            let predicted = pattern.coverage(&cov).expected_length;
+            let sampled = pattern.monte_carlo_length(&cov, 20_000, &mut rng);
+            let error = (predicted / sampled - 1.0).abs();
+            println!(
+                "{:?} σ1/σ2 = {ratio}: predicted {:.2} mm, Monte Carlo {:.2} mm",
+                pattern.kind,
+                predicted * 1e3,
+                sampled * 1e3
+            );
+            assert!(error < 0.05, "{error}");
+        }
+    }
+}
+
+#[test]
+fn the_circular_spiral_matches_its_closed_form() {
+    for ratio in [1.0, 2.0, 4.0] {
+        let cov = belief(ratio);
+        let region = Ellipse::sigma(Vector2::zeros(), &cov, 3.0);
+        let grid = Pattern::circular(region, W).coverage(&cov).expected_length;
+        let formula = circular_expected_length(&cov, W);
+        assert!(
+            (grid / formula - 1.0).abs() < 0.05,
+            "σ1/σ2 = {ratio}: {grid} vs {formula}"
+        );
+    }
+}
+
+#[test]
+fn the_fitted_pattern_beats_the_circular_one_and_stays_near_the_bound() {
+    for (ratio, max_over_bound, min_speedup) in [
+        (1.0, 1.05, 0.99),
+        (2.0, 1.2, 1.05),
+        (4.0, 1.4, 1.5),
+        (8.0, 1.6, 2.5),
+    ] {
+        let cov = belief(ratio);
+        let region = Ellipse::sigma(Vector2::zeros(), &cov, 3.0);
+        let elliptical = Pattern::elliptical(region, &cov, W)
+            .coverage(&cov)
+            .expected_length;
+        let circular = Pattern::circular(region, W).coverage(&cov).expected_length;
+        let bound = lower_bound_length(&cov, W);
+        println!(
+            "σ1/σ2 = {ratio}: elliptical {:.3}× the bound, circular {:.3}×, speed-up {:.2}",
+            elliptical / bound,
+            circular / bound,
+            circular / elliptical
+        );
+        assert!(
+            elliptical / bound <= max_over_bound,
+            "{}",
+            elliptical / bound
+        );
+        assert!(
+            circular / elliptical >= min_speedup,
+            "{}",
+            circular / elliptical
+        );
+    }
+}
+
+#[test]
+fn the_clarabel_region_of_samples_matches_the_gaussian_level_set() {
+    let cov = belief(4.0);
+    let centre = Vector2::new(0.002, 0.001);
+    let l = cov.cholesky().expect("SPD").l();
+    let mut rng = StdRng::seed_from_u64(3);
+    let samples: Vec<Vector2<f64>> = (0..5000)
+        .map(|_| {
+            use rand::RngExt;
+            centre
+                + l * Vector2::new(
+                    rng.sample(rand_distr::StandardNormal),
+                    rng.sample(rand_distr::StandardNormal),
+                )
+        })
+        .collect();
+    let fitted = coverage_region(&samples, 3.0).expect("solves");
+    let analytic = Ellipse::sigma(centre, &cov, 3.0);
+    // The samples within 3σ reach out to about 3σ: the enclosing ellipse
+    // has the level set's axes within a few per cent.
+    assert!(
+        (fitted.major / analytic.major - 1.0).abs() < 0.05,
+        "{} vs {}",
+        fitted.major,
+        analytic.major
+    );
+    assert!(
+        (fitted.minor / analytic.minor - 1.0).abs() < 0.05,
+        "{} vs {}",
+        fitted.minor,
+        analytic.minor
+    );
+    let turn = (fitted.angle - analytic.angle).rem_euclid(std::f64::consts::PI);
+    assert!(
+        turn.min(std::f64::consts::PI - turn) < 0.02,
+        "axes differ by {turn} rad"
+    );
+    assert!((fitted.centre - centre).norm() < 0.05 * analytic.minor);
+    // Every sample within 3σ is inside.
+    let inverse = cov.try_inverse().expect("SPD");
+    for s in &samples {
+        if ((s - centre).transpose() * inverse * (s - centre))[0] <= 9.0 * 0.98 {
+            assert!(fitted.contains(*s));
+        }
+    }
+}
