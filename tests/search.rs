@@ -189,3 +189,68 @@ fn the_clarabel_region_of_samples_matches_the_gaussian_level_set() {
         }
     }
 }
+
+#[test]
+fn the_feature_offset_belief_matches_monte_carlo() {
+    use nalgebra::{Isometry3, Matrix3, Vector3};
+    use sigmatask::belief::PoseGaussian;
+    use sigmatask::search::relative::feature_offset;
+    // obj1 located by the camera; obj2 held 0.2 m above it, both uncertain.
+    let target = PoseGaussian::new(
+        Isometry3::new(Vector3::new(0.5, -0.08, 0.055), Vector3::z() * 0.3),
+        Matrix3::from_diagonal(&Vector3::new(2e-5, 2e-5, 4e-5)),
+        Matrix3::from_diagonal(&Vector3::new(2e-6, 1e-6, 2e-6)),
+    )
+    .expect("valid");
+    let moving = PoseGaussian::new(
+        Isometry3::new(
+            Vector3::new(0.501, -0.079, 0.2),
+            Vector3::new(0.0, 0.02, 0.31),
+        ),
+        Matrix3::from_diagonal(&Vector3::new(1e-5, 3e-5, 2e-5)),
+        Matrix3::from_diagonal(&Vector3::new(1e-7, 2e-6, 3e-7)),
+    )
+    .expect("valid");
+    let (pin, hole) = (
+        Vector3::new(0.0, 0.0, 0.055),
+        Vector3::new(0.0, 0.0, -0.055),
+    );
+    let predicted = feature_offset(&target, &moving, &pin, &hole);
+    let mut rng = StdRng::seed_from_u64(21);
+    let n = 100_000;
+    let (ts, ms) = (target.sample(n, &mut rng), moving.sample(n, &mut rng));
+    let offsets: Vec<Vector2<f64>> = ts
+        .poses()
+        .iter()
+        .zip(ms.poses())
+        .map(|(t, m)| {
+            let d = t.inverse() * (m * nalgebra::Point3::from(hole)) - nalgebra::Point3::from(pin);
+            Vector2::new(d.x, d.y)
+        })
+        .collect();
+    let mean: Vector2<f64> = offsets.iter().sum::<Vector2<f64>>() / n as f64;
+    let cov = offsets
+        .iter()
+        .map(|o| (o - mean) * (o - mean).transpose())
+        .sum::<Matrix2<f64>>()
+        / n as f64;
+    let error = (predicted.cov - cov).norm() / cov.norm();
+    println!(
+        "offset covariance error {error:.4}, mean error {:.2e} m",
+        (predicted.mean - mean).norm()
+    );
+    assert!(error < 0.03, "{error}");
+    assert!((predicted.mean - mean).norm() < 0.05 * cov.trace().sqrt());
+    // Why the coupled model: the decoupled one drops the correlation the
+    // inverse creates and overstates the relative uncertainty.
+    let decoupled = target.inverse().compose(&moving);
+    let lever = decoupled.mean().rotation * hole;
+    let point_cov = decoupled.cov_trans()
+        + sigmatask::belief::so3::hat(&lever)
+            * decoupled.cov_rot()
+            * sigmatask::belief::so3::hat(&lever).transpose();
+    let decoupled_error =
+        (point_cov.fixed_view::<2, 2>(0, 0).into_owned() - cov).norm() / cov.norm();
+    println!("decoupled model error {decoupled_error:.2}");
+    assert!(decoupled_error > 1.0);
+}

@@ -9,6 +9,7 @@
 
 pub mod pattern;
 pub mod region;
+pub mod relative;
 
 pub use pattern::{Coverage, Pattern, PatternKind};
 pub use region::{Ellipse, RegionError};
