@@ -17,20 +17,20 @@ fn belief() -> Matrix2<f64> {
     Matrix2::new(4e-6, 0.0, 0.0, 0.25e-6) // σ1/σ2 = 4
 }
 
+/// 5 000 draws of the belief.
+fn samples(seed: u64) -> Vec<Vector2<f64>> {
+    let l = belief().cholesky().map(|c| c.l()).unwrap_or_default();
+    let mut rng = StdRng::seed_from_u64(seed);
+    let mut normal = || -> f64 { rng.sample(rand_distr::StandardNormal) };
+    (0..5000)
+        .map(|_| l * Vector2::new(normal(), normal()))
+        .collect()
+}
+
 /// The region of 5 000 belief samples (clarabel), then the fitted pattern.
 #[divan::bench(sample_count = 20)]
 fn fit_pattern_to_5000_samples(bencher: Bencher) {
-    let cov = belief();
-    let l = cov.cholesky().map(|c| c.l()).unwrap_or_default();
-    let mut rng = StdRng::seed_from_u64(1);
-    let samples: Vec<Vector2<f64>> = (0..5000)
-        .map(|_| {
-            l * Vector2::new(
-                rng.sample(rand_distr::StandardNormal),
-                rng.sample(rand_distr::StandardNormal),
-            )
-        })
-        .collect();
+    let (cov, samples) = (belief(), samples(1));
     bencher.bench(|| {
         let region = coverage_region(black_box(&samples), 3.0).expect("solves");
         Pattern::elliptical(region, &cov, W)
@@ -39,17 +39,7 @@ fn fit_pattern_to_5000_samples(bencher: Bencher) {
 
 #[divan::bench]
 fn enclosing_ellipse_of_the_3_sigma_samples(bencher: Bencher) {
-    let cov = belief();
-    let l = cov.cholesky().map(|c| c.l()).unwrap_or_default();
-    let mut rng = StdRng::seed_from_u64(2);
-    let samples: Vec<Vector2<f64>> = (0..5000)
-        .map(|_| {
-            l * Vector2::new(
-                rng.sample(rand_distr::StandardNormal),
-                rng.sample(rand_distr::StandardNormal),
-            )
-        })
-        .collect();
+    let samples = samples(2);
     bencher.bench(|| coverage_region(black_box(&samples), 3.0));
 }
 
