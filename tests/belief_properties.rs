@@ -46,6 +46,7 @@ fn check(b: &PoseGaussian) -> Result<(), TestCaseError> {
 }
 
 proptest! {
+    #![proptest_config(ProptestConfig { rng_seed: proptest::test_runner::RngSeed::Fixed(2), ..ProptestConfig::default() })]
     #[test]
     fn every_operation_keeps_covariances_symmetric_psd(a in belief(), b in belief()) {
         check(&a.compose(&b))?;

@@ -204,6 +204,7 @@ mod tests {
     }
 
     proptest! {
+        #![proptest_config(ProptestConfig { rng_seed: proptest::test_runner::RngSeed::Fixed(3), ..ProptestConfig::default() })]
         #[test]
         fn log_inverts_exp(xi in rotation_vector()) {
             let back = log(&exp(&xi));

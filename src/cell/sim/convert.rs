@@ -46,6 +46,7 @@ mod tests {
     use proptest::prelude::*;
 
     proptest! {
+        #![proptest_config(ProptestConfig { rng_seed: proptest::test_runner::RngSeed::Fixed(4), ..ProptestConfig::default() })]
         #[test]
         fn isometries_round_trip(x in -2.0f64..2.0, y in -2.0f64..2.0, z in -2.0f64..2.0,
                                  rx in -3.0f64..3.0, ry in -3.0f64..3.0, rz in -3.0f64..3.0) {
