@@ -9,8 +9,10 @@
 //! - `elliptical`: stadium loops: closed parallel curves at distances
 //!   `r = (k + ½) w` around a segment on the belief's major axis, joined by
 //!   radial steps of `w`, the segment's length fitted to the belief so the
-//!   path grows along the density's level sets; where the belief is nearly
-//!   round, the Archimedean spiral is kept instead (it beats rings there).
+//!   path grows along the density's level sets. Once a loop's sides leave
+//!   the region, the two end lobes are swept one after the other in
+//!   back-and-forth arcs instead of whole loops. Where the belief is nearly
+//!   round the Archimedean spiral is kept instead (it beats rings there).
 //!
 //! The lower bound for any path on a Gaussian `N(μ, S)` is
 //! `E[T] ≥ 2π √det S / (w v)`; the circular spiral's expected time is
@@ -114,7 +116,11 @@ fn stadium(region: &Ellipse, half_segment: f64, capture_width: f64) -> Vec<Vecto
     let loops = (reach / w - 0.5).max(0.0).ceil() as usize + 1;
     let step = w / 8.0;
     let mut local = Vec::new();
-    for k in 0..loops {
+    // Whole loops while their sides still cross the region (|y| = r covers
+    // |y| up to r + w/2); beyond, only the caps reach into it.
+    let full = |r: f64| r - w / 2.0 < region.minor || h <= 0.0;
+    let mut k = 0;
+    while k < loops && full(w * (k as f64 + 0.5)) {
         let r = w * (k as f64 + 0.5);
         let mut t = 0.0;
         while t < 4.0 {
@@ -128,9 +134,62 @@ fn stadium(region: &Ellipse, half_segment: f64, capture_width: f64) -> Vec<Vecto
             .max(w / 8.0);
             t = (t + (step / speed).min(0.25)).min(t.floor() + 1.0);
         }
+        k += 1;
     }
-    local.push(stadium_point(h, w * (loops as f64 - 0.5), 0.0));
-    local.into_iter().map(|u| region.to_plane(u)).collect()
+    if k < loops {
+        // The two lobes at the ends of the major axis, one after the other:
+        // arcs of the caps clipped to the region grown by w/2, traversed
+        // back and forth. Going round whole loops here would pay for two
+        // sides of length 2h that lie outside the region, every loop.
+        let grown = Ellipse {
+            major: region.major + w / 2.0,
+            minor: region.minor + w / 2.0,
+            centre: Vector2::zeros(),
+            angle: 0.0,
+        };
+        for side in [1.0f64, -1.0] {
+            let mut forward = true;
+            for j in k..loops {
+                let r = w * (j as f64 + 0.5);
+                let arc = |a: f64| Vector2::new(side * (h + r * a.cos()), r * a.sin());
+                // The arc's half-angle inside the grown region.
+                let samples = 720;
+                let reach_angle = (0..=samples)
+                    .map(|i| std::f64::consts::FRAC_PI_2 * i as f64 / samples as f64)
+                    .take_while(|&a| grown.contains(arc(a)))
+                    .last();
+                let Some(limit) = reach_angle else {
+                    break;
+                };
+                let pieces = ((2.0 * limit * r) / step).ceil().max(1.0) as usize;
+                for i in 0..=pieces {
+                    let f = i as f64 / pieces as f64;
+                    let a = if forward {
+                        -limit + 2.0 * limit * f
+                    } else {
+                        limit - 2.0 * limit * f
+                    };
+                    local.push(arc(a));
+                }
+                forward = !forward;
+            }
+        }
+    } else {
+        local.push(stadium_point(h, w * (loops as f64 - 0.5), 0.0));
+    }
+    // Straight moves between pieces, sampled like the rest.
+    let mut path: Vec<Vector2<f64>> = Vec::with_capacity(local.len());
+    for p in local {
+        if let Some(&last) = path.last() {
+            let gap: f64 = (p - last).norm();
+            let pieces = (gap / step).ceil() as usize;
+            for i in 1..pieces {
+                path.push(last + (p - last) * (i as f64 / pieces as f64));
+            }
+        }
+        path.push(p);
+    }
+    path.into_iter().map(|u| region.to_plane(u)).collect()
 }
 
 /// An Archimedean spiral `r = w θ / 2π` from the region's centre, out
