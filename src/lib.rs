@@ -42,6 +42,7 @@ pub mod belief;
 pub mod cell;
 pub mod check;
 pub mod diagnostic;
+pub mod estimate;
 pub mod exec;
 pub mod search;
 pub mod suggest;

@@ -81,7 +81,7 @@ fn module_boundaries_hold() {
         &[],
     ));
     // Estimators and search patterns use beliefs and geometry, never the
-    // language or the executor.
+    // language, the executor or a cell.
     for scope in ["estimate", "search"] {
         violations.extend(forbid(
             scope,
@@ -89,6 +89,7 @@ fn module_boundaries_hold() {
                 "crate::syntax",
                 "crate::check",
                 "crate::exec",
+                "crate::cell",
                 "pest",
                 "rapier",
                 "miette",

@@ -100,6 +100,21 @@ pub struct GripperDescription {
     /// σ of the finger-width reading (m).
     #[serde(default = "default_width_sigma")]
     pub width_sigma_m: f64,
+    /// Width of a pad's face along the jaws (m); the pads are square. What
+    /// the grasp model assumes (the sim cell's pads are 20 mm).
+    #[serde(default = "default_pad_width")]
+    pub pad_width_m: f64,
+    /// Friction between the pads and a part, as the grasp model assumes it
+    /// (the sim cell's physics uses `[sim] pad_friction`).
+    #[serde(default = "default_pad_friction")]
+    pub pad_friction: f64,
+}
+
+fn default_pad_width() -> f64 {
+    0.02
+}
+fn default_pad_friction() -> f64 {
+    0.8
 }
 
 fn default_min_force() -> f64 {
@@ -355,6 +370,8 @@ impl CellDescription {
                     min_force_n: default_min_force(),
                     max_force_n: default_max_force(),
                     width_sigma_m: default_width_sigma(),
+                    pad_width_m: default_pad_width(),
+                    pad_friction: default_pad_friction(),
                 },
                 force_sensor: default_force_sensor(),
                 limits: default_limits(),

@@ -65,11 +65,10 @@ pub enum ExecError {
 /// The steps this build can run, and why the others cannot.
 pub fn unavailable_reason(kind: &StepKind) -> Option<&'static str> {
     match kind {
-        StepKind::Locate { .. } | StepKind::Release { .. } => None,
+        StepKind::Locate { .. } | StepKind::Release { .. } | StepKind::Grasp { .. } => None,
         StepKind::Calibrate { .. } => {
             Some("hand-eye calibration (AX = XB with the covariance of X)")
         }
-        StepKind::Grasp { .. } => Some("the planar grasp particle filter"),
         StepKind::Touch { .. } => Some("touch localization (Scaling Series)"),
         StepKind::Insert(_) => Some("insertion search patterns"),
     }
@@ -228,7 +227,13 @@ pub fn run(
                 samples,
             } => steps::locate(&mut ctx, *part, camera, *samples)?,
             StepKind::Release { part } => steps::release(&mut ctx, *part)?,
-            StepKind::Grasp { part, .. } | StepKind::Touch { part, .. } => steps::not_available(
+            StepKind::Grasp {
+                part,
+                particles,
+                force,
+                sigma_width,
+            } => steps::grasp(&mut ctx, *part, *particles, *force, *sigma_width)?,
+            StepKind::Touch { part, .. } => steps::not_available(
                 subjects_of(&[*part]),
                 unavailable_reason(&step.kind).unwrap_or("this step"),
             ),

@@ -7,8 +7,10 @@ use super::store::{Frame, PartBelief, Representation, StepLog};
 use super::trace::StepOutcome;
 use super::{Context, ExecError};
 use crate::belief::{Particles, PoseGaussian};
-use crate::cell::{CellError, Observation};
-use nalgebra::{Isometry3, Matrix3, Translation3};
+use crate::cell::{CellError, GripOutcome, Observation};
+use crate::estimate::grasp::{self as grasp_filter, GraspUpdate, SqueezeModel};
+use nalgebra::{Isometry3, Matrix3, Translation3, UnitQuaternion, Vector3};
+use rand::RngExt;
 use serde_json::json;
 
 /// The result of a step function.
@@ -188,6 +190,172 @@ pub(super) fn release(ctx: &mut Context<'_>, part: usize) -> Result<StepResult, 
     Ok(result)
 }
 
+/// How far above a part's top the gripper comes before it descends (m).
+const APPROACH_CLEARANCE: f64 = 0.03;
+/// Descent speed onto a part (m/s).
+const APPROACH_SPEED: f64 = 0.05;
+/// Closing speed of each jaw (m/s).
+const CLOSING_SPEED: f64 = 0.03;
+
+/// Where the gripper closes on a standing box: over the belief's mean,
+/// closing along the part's shorter horizontal side, z down, the pads in
+/// the lower third of the box (a tall box pushed higher tips).
+pub(super) fn grasp_pose(
+    mean: &Isometry3<f64>,
+    size: &Vector3<f64>,
+    pad_width: f64,
+) -> Isometry3<f64> {
+    let part_x = mean.rotation * Vector3::x();
+    let mut yaw = part_x.y.atan2(part_x.x);
+    if size.x > size.y {
+        yaw += std::f64::consts::FRAC_PI_2;
+    }
+    let pad_half = pad_width / 2.0;
+    let height = if size.z > 2.0 * pad_half + 0.006 {
+        (size.z / 3.0).clamp(pad_half + 0.003, 0.04)
+    } else {
+        size.z / 2.0
+    };
+    let bottom = mean.translation.z - size.z / 2.0;
+    Isometry3::from_parts(
+        Translation3::new(mean.translation.x, mean.translation.y, bottom + height),
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw)
+            * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI),
+    )
+}
+
+/// `grasp PART planar`: close the jaws on the part where the belief says
+/// it is, then move its particles through the quasi-static squeeze and
+/// weight them by the measured finger width. The belief is handed on as
+/// particles in the gripper frame.
+pub(super) fn grasp(
+    ctx: &mut Context<'_>,
+    part: usize,
+    particles: usize,
+    force: f64,
+    sigma_width: f64,
+) -> Result<StepResult, ExecError> {
+    let geometry = ctx.geometry[part].clone();
+    let name = geometry.name.clone();
+    let mut result = StepResult::new(vec![name.clone()]);
+    let fit = ctx.config.fit.clone();
+    let Some((frame, located)) = ctx.store.as_gaussian(&name, &fit, &mut result.log) else {
+        return Err(ExecError::Internal(format!(
+            "grasp of {name}, which has no belief"
+        )));
+    };
+    if frame != Frame::Base {
+        return Err(ExecError::Internal(format!(
+            "grasp of {name}, which is held"
+        )));
+    }
+    let gripper = &ctx.description.gripper;
+    let pad_width = gripper.pad_width_m;
+    let tool = grasp_pose(located.mean(), &geometry.size, pad_width);
+    let above = Isometry3::from_parts(
+        Translation3::from(
+            tool.translation.vector + Vector3::z() * (geometry.size.z + APPROACH_CLEARANCE),
+        ),
+        tool.rotation,
+    );
+    let opening = gripper.max_opening_m;
+    let free = ctx
+        .config
+        .free_speed_m_s
+        .min(ctx.description.limits.max_speed_m_s);
+    if let Err(error) = ctx.cell(|c| c.open_gripper(opening)) {
+        return Ok(result.fault(error));
+    }
+    if let Err(error) = ctx.cell(|c| c.move_to(&above, free)) {
+        return Ok(result.fault(error));
+    }
+    if let Err(error) = ctx.cell(|c| c.move_to(&tool, APPROACH_SPEED.min(free))) {
+        return Ok(result.fault(error));
+    }
+    let measured = match ctx.cell(|c| c.close_gripper(CLOSING_SPEED, force)) {
+        Ok(GripOutcome::Holding { width }) => width,
+        Ok(GripOutcome::Empty { width }) => {
+            result.outcome = StepOutcome::GraspMissed { width };
+            return Ok(result);
+        }
+        Err(error) => return Ok(result.fault(error)),
+    };
+    // The prior in the gripper frame: each particle through its own draw of
+    // the robot's positioning error.
+    let robot = &ctx.description.robot;
+    let base_from_gripper = PoseGaussian::new(
+        tool,
+        Matrix3::identity() * robot.orientation_sigma_rad.powi(2),
+        Matrix3::identity() * robot.position_sigma_m.powi(2),
+    )
+    .map_err(|e| ExecError::Description(format!("robot positioning uncertainty: {e}")))?;
+    let Some((_, in_base)) =
+        ctx.store
+            .as_particles(&name, particles, &mut ctx.rng, &mut result.log)
+    else {
+        return Err(ExecError::Internal(format!("{name} lost its belief")));
+    };
+    let tools = base_from_gripper.sample(in_base.len(), &mut ctx.rng);
+    let relative: Vec<Isometry3<f64>> = in_base
+        .poses()
+        .iter()
+        .zip(tools.poses())
+        .map(|(p, t)| t.inverse() * p)
+        .collect();
+    let prior = Particles::from_log_weights(relative, in_base.weights().log_values().to_vec())
+        .map_err(|e| ExecError::Internal(e.to_string()))?;
+    // Which of the part's sides lies along the jaws follows from the plan.
+    let model = SqueezeModel::new(
+        geometry.size.x,
+        geometry.size.y,
+        pad_width,
+        gripper.pad_friction,
+    );
+    let seed = ctx.rng.random::<u64>();
+    let planned = crate::exec::trace::PoseRecord::from(&tool);
+    match grasp_filter::update(&prior, &model, measured, sigma_width, seed) {
+        GraspUpdate::Inconsistent { measured, nearest } => {
+            result.outcome = StepOutcome::MeasurementInconsistent {
+                detail: format!(
+                    "the fingers read {:.2} mm; the nearest width the belief predicts is {:.2} mm",
+                    measured * 1e3,
+                    nearest * 1e3
+                ),
+            };
+            result.details = json!({ "grasp": planned, "measured_width_m": measured, "nearest_predicted_m": nearest });
+        }
+        GraspUpdate::Updated(posterior) => {
+            let [aligned, jammed, missed] = posterior.outcome_mass;
+            if jammed > 0.01 {
+                result.log.approximations.push(format!(
+                    "{name}: {:.0} % of the belief is a jammed grasp (a corner on a pad)",
+                    jammed * 100.0
+                ));
+            }
+            if let Ok(report) = posterior.particles.fit(&fit) {
+                super::store::note_fit(&name, &report, &mut result.log);
+            }
+            result.details = json!({
+                "grasp": planned,
+                "measured_width_m": measured,
+                "sigma_width_m": sigma_width,
+                "ess": posterior.ess,
+                "resampled": posterior.resampled,
+                "outcome_mass": { "aligned": aligned, "jammed": jammed, "missed": missed },
+                "log_evidence": posterior.log_evidence,
+            });
+            ctx.store.set(
+                &name,
+                PartBelief {
+                    frame: Frame::Gripper,
+                    representation: Representation::Particles(posterior.particles),
+                },
+            );
+        }
+    }
+    Ok(result)
+}
+
 /// A step whose estimator has not landed in this build.
 pub(super) fn not_available(subjects: Vec<String>, what: &str) -> StepResult {
     let mut result = StepResult::new(subjects);
@@ -203,7 +371,9 @@ mod tests {
     use crate::cell::faults::FaultInjector;
     use crate::cell::recorder::Recorder;
     use crate::cell::scripted::ScriptedCell;
-    use crate::cell::{CallKind, Cell, CellDescription, FeatureGeometry, PartGeometry};
+    use crate::cell::{
+        CallKind, Cell, CellDescription, FeatureGeometry, GripOutcome, PartGeometry,
+    };
     use crate::exec::{BeliefStore, ExecConfig};
     use nalgebra::{UnitQuaternion, Vector3};
     use rand::SeedableRng;
@@ -340,5 +510,102 @@ mod tests {
             let last = cell.records().last().expect("a call");
             assert_eq!(last.call, kind, "nothing is commanded after the fault");
         }
+    }
+
+    /// A located box at (0.5, 0.08) with the camera's σ, for the grasp.
+    fn located() -> PoseGaussian {
+        PoseGaussian::new(
+            Isometry3::new(Vector3::new(0.5, 0.08, 0.055), Vector3::z() * 0.1),
+            Matrix3::from_diagonal(&Vector3::new(2e-5, 2e-5, 2e-5)),
+            Matrix3::from_diagonal(&Vector3::new(3e-6, 2e-6, 2e-6)),
+        )
+        .expect("valid")
+    }
+
+    fn grasp_with(cell: &mut dyn Cell) -> (StepResult, Option<PartBelief>) {
+        let description = CellDescription::builtin();
+        let config = ExecConfig::default();
+        let mut store = BeliefStore::new();
+        store.set(
+            "obj2",
+            PartBelief {
+                frame: Frame::Base,
+                representation: Representation::Gaussian(located()),
+            },
+        );
+        let mut ctx = Context {
+            description: &description,
+            config: &config,
+            geometry: vec![part()],
+            store,
+            rng: rand::rngs::StdRng::seed_from_u64(5),
+            cell,
+            cell_wall: 0.0,
+        };
+        let result = grasp(&mut ctx, 0, 2000, 30.0, 0.5e-3).expect("runs");
+        (result, ctx.store.get("obj2").cloned())
+    }
+
+    #[test]
+    fn grasp_closes_over_the_mean_along_the_short_side_and_collapses_it() {
+        let mut cell =
+            Recorder::new(ScriptedCell::new().with_grip(GripOutcome::Holding { width: 0.01996 }));
+        let (result, belief) = grasp_with(&mut cell);
+        assert!(result.outcome.is_ok(), "{:?}", result.outcome);
+        let calls: Vec<CallKind> = cell.records().iter().map(|r| r.call).collect();
+        assert_eq!(
+            calls,
+            vec![
+                CallKind::OpenGripper,
+                CallKind::MoveTo,
+                CallKind::MoveTo,
+                CallKind::CloseGripper
+            ]
+        );
+        // The plan: over the mean, z down, closing (tool x) along the box's x.
+        let tool = grasp_pose(located().mean(), &part().size, 0.02);
+        assert!((tool.translation.vector - Vector3::new(0.5, 0.08, 0.0367)).norm() < 1e-4);
+        let closing = tool.rotation * Vector3::x();
+        let box_x = located().mean().rotation * Vector3::x();
+        assert!(closing.dot(&box_x) > 0.9999);
+        assert!((tool.rotation * Vector3::z()).z < -0.9999);
+        let Some(PartBelief {
+            frame: Frame::Gripper,
+            representation: Representation::Particles(p),
+        }) = belief
+        else {
+            panic!("particles in the gripper expected");
+        };
+        let fit = p.fit_gaussian().expect("particles");
+        // Across the jaws: √3 mm before, tens of µm after; along the jaws
+        // the prior's √2 mm and the robot's 0.3 mm remain.
+        assert!(fit.cov_trans()[(0, 0)].sqrt() < 0.1e-3);
+        let along = fit.cov_trans()[(1, 1)].sqrt();
+        assert!(
+            (along / (2e-6f64 + 9e-8).sqrt() - 1.0).abs() < 0.1,
+            "{along}"
+        );
+    }
+
+    #[test]
+    fn a_width_the_belief_cannot_explain_is_an_outcome_with_both_numbers() {
+        let mut cell = ScriptedCell::new().with_grip(GripOutcome::Holding { width: 0.035 });
+        let (result, _) = grasp_with(&mut cell);
+        let StepOutcome::MeasurementInconsistent { detail } = &result.outcome else {
+            panic!("{:?}", result.outcome);
+        };
+        assert!(
+            detail.contains("35.00 mm") && detail.contains("19.96 mm"),
+            "{detail}"
+        );
+    }
+
+    #[test]
+    fn closing_on_nothing_is_a_missed_grasp() {
+        let mut cell = ScriptedCell::new().with_grip(GripOutcome::Empty { width: 0.0 });
+        let (result, belief) = grasp_with(&mut cell);
+        assert_eq!(result.outcome, StepOutcome::GraspMissed { width: 0.0 });
+        // The belief stays where it was: in the base.
+        assert_eq!(belief.map(|b| b.frame), Some(Frame::Base));
     }
 }

@@ -1,0 +1,818 @@
+//! The planar grasp: two parallel jaws close on a box standing on the
+//! table, push and turn it, and stop on it; the finger width they read
+//! tells which way it ended up.
+//!
+//! Everything here is in the **gripper frame** projected on the table: `x`
+//! is the closing direction, the pads' faces sit at `x = ±d` and span
+//! `y ∈ [−p, p]`, and a box's planar state is `(x, y, θ)` with θ the angle
+//! of the box's own x axis from the gripper's.
+//!
+//! The motion model ([`SqueezeModel`]) is quasi-static, in two phases:
+//!
+//! 1. **One pad pushes** (the nearer one touches first). The box slides on
+//!    the table with an ellipsoidal limit surface of radius `c`
+//!    ([`friction_radius`]); the contact is a corner on the pad's face, a
+//!    pad edge on a box face, or a face on the face. The contact sticks when
+//!    the force that would make it stick lies in the pad's friction cone and
+//!    slides along the cone's edge otherwise (Lynch & Mason), and the box
+//!    moves with the resulting twist until the other pad touches (a pad
+//!    edge on a face slides along it and leaves the box's place along the
+//!    jaws alone: see `push`).
+//! 2. **Both pads touch.** If the line between the two contacts lies inside
+//!    both friction cones the grasp is in equilibrium where it is: the box
+//!    **jams** at its current yaw (a corner on a pad face, as the sim cell
+//!    shows beyond about 46° for a 20 × 50 mm box between 20 mm pads at
+//!    μ = 0.8). Otherwise the squeeze turns it to the nearest minimum of the
+//!    width function `w(θ) = 2(a|cos θ| + b|sin θ|)` (Goldberg's squeeze),
+//!    centred between the pads. A corner that sits on a pad face while the
+//!    other contact slides is pinned along the jaws, so the box pivots about
+//!    it and shifts along the jaws by what the turn moves that corner.
+//!
+//! Near a pad's edge the kind of contact is decided by millimetres the
+//! model does not know (edge rounding, dynamics); [`SqueezeNoise`] makes
+//! the model stochastic there and adds the residual spread measured in the
+//! sim cell, so that the particle filter ([`update`]) stays honest.
+
+use crate::belief::{Particles, Update};
+use nalgebra::{Isometry3, Matrix2, Translation3, UnitQuaternion, Vector2, Vector3};
+use rand::rngs::StdRng;
+use rand::{Rng, RngExt, SeedableRng};
+use rand_distr::StandardNormal;
+use rayon::prelude::*;
+use serde::Serialize;
+
+/// The radius `c = m_max / f_max` of the ellipsoidal limit surface of a
+/// rectangle `2p × 2q` with uniform pressure: the mean distance of its
+/// points from the centre.
+///
+/// ```
+/// use sigmatask::estimate::grasp::friction_radius;
+/// // ALGORITHMS.md §4: a 63 × 26 mm footprint gives 17.92 mm.
+/// assert!((friction_radius(0.0315, 0.013) - 0.01792).abs() < 1e-5);
+/// ```
+pub fn friction_radius(p: f64, q: f64) -> f64 {
+    let r0 = (p * p + q * q).sqrt();
+    (r0 + p * p / (2.0 * q) * ((q + r0) / p).ln() + q * q / (2.0 * p) * ((p + r0) / q).ln()) / 3.0
+}
+
+/// The spread the model adds to its predictions (all σ; m and rad).
+/// Defaults measured in the sim cell (20 × 50 mm box, 20 mm pads, μ = 0.8,
+/// 30 N): a box squared from a small angle ends within 0.02 mm of the
+/// centre and 0.02° of the pads (RMS), one turned 20–45° within 0.04 mm and
+/// 0.06°; jammed boxes creep 1–3.5° while the grip builds.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct SqueezeNoise {
+    /// Where a pad's edge effectively is (m): contacts within about this of
+    /// the edge may be a corner on the face or the edge on a face.
+    pub edge: f64,
+    /// Residual offset across the jaws of a squared box (m)…
+    pub aligned_x: f64,
+    /// …and its growth per radian turned (m/rad).
+    pub aligned_x_per_turn: f64,
+    /// Residual yaw of a squared box (rad)…
+    pub aligned_yaw: f64,
+    /// …and its growth per radian turned (rad/rad).
+    pub aligned_yaw_per_turn: f64,
+    /// Residual shift along the jaws of a squared box (m).
+    pub aligned_y: f64,
+    /// The shift along the jaws' share of the pivot travel (fraction).
+    pub pivot_fraction: f64,
+    /// The shift along the jaws per radian turned (m/rad): the sim cell's
+    /// pushed boxes end up to 0.9 mm along the jaws after a 40° turn.
+    pub y_per_turn: f64,
+    /// Creep of a jammed box's yaw (rad).
+    pub jammed_yaw: f64,
+    /// Shift of a jammed box along the jaws (m).
+    pub jammed_y: f64,
+}
+
+impl Default for SqueezeNoise {
+    fn default() -> Self {
+        SqueezeNoise {
+            edge: 1e-3,
+            aligned_x: 0.02e-3,
+            aligned_x_per_turn: 0.03e-3,
+            aligned_yaw: 0.02f64.to_radians(),
+            aligned_yaw_per_turn: 1.1e-3,
+            aligned_y: 0.05e-3,
+            pivot_fraction: 0.1,
+            y_per_turn: 1.5e-3,
+            jammed_yaw: 2f64.to_radians(),
+            jammed_y: 0.5e-3,
+        }
+    }
+}
+
+/// How a squeeze ends.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SqueezeKind {
+    /// Turned to a face on each pad, centred.
+    Aligned,
+    /// Held on a corner at the yaw where both pads touched.
+    Jammed,
+    /// The pads closed past the box without touching it.
+    Missed,
+}
+
+/// The predicted end of one squeeze.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Squeeze {
+    /// The box's final planar state `(x, y, θ)` in the gripper frame.
+    pub state: Vector3<f64>,
+    /// The finger width, inner face to inner face (m); 0 when missed.
+    pub width: f64,
+    /// How it ended.
+    pub kind: SqueezeKind,
+}
+
+/// Two parallel jaws closing on a box `2·half_x × 2·half_y` standing on the
+/// table, in the gripper frame.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SqueezeModel {
+    /// Half the box's side along its own x (m).
+    pub half_x: f64,
+    /// Half the box's side along its own y (m).
+    pub half_y: f64,
+    /// Half the width of a pad face along the jaws (m).
+    pub pad_half_width: f64,
+    /// Friction between pads and box.
+    pub pad_friction: f64,
+    /// How far the pads sink into the box at the grip force (m): the width
+    /// reads this much less than the box.
+    pub penetration: f64,
+    /// Spread added by [`SqueezeModel::squeeze_noisy`].
+    pub noise: SqueezeNoise,
+}
+
+/// A contact between a pad and the box.
+#[derive(Debug, Clone, Copy)]
+struct Contact {
+    /// Where (gripper frame).
+    point: Vector2<f64>,
+    /// The direction the pad pushes the box (unit).
+    normal: Vector2<f64>,
+    /// The box corner (0–3) when a corner sits on the pad's face.
+    corner: Option<usize>,
+    /// How far the contact is from the jaws' mid-line along the pad's
+    /// outward direction (m).
+    reach: f64,
+}
+
+/// Pushing resolution: pad travel per quasi-static step (m).
+const PUSH_STEP: f64 = 0.2e-3;
+/// A box this close to square is squared by the pads' compliance (rad).
+const ALIGNED_WITHIN: f64 = 0.0175;
+/// The far pad touches once the gap is below this (m): far below the
+/// width reading's noise.
+const CONTACT_GAP: f64 = 5e-6;
+/// Contacts within this of the farthest point count as one face (m).
+const FACE_TOLERANCE: f64 = 1e-7;
+
+fn rotation(theta: f64) -> Matrix2<f64> {
+    let (s, c) = theta.sin_cos();
+    Matrix2::new(c, -s, s, c)
+}
+
+fn cross(a: &Vector2<f64>, b: &Vector2<f64>) -> f64 {
+    a.x * b.y - a.y * b.x
+}
+
+impl SqueezeModel {
+    /// A box of full sides `size_x × size_y` between pads `pad_width` wide
+    /// with friction `pad_friction`, default noise and a 0.04 mm
+    /// penetration (the sim cell at 30 N).
+    pub fn new(size_x: f64, size_y: f64, pad_width: f64, pad_friction: f64) -> SqueezeModel {
+        SqueezeModel {
+            half_x: size_x / 2.0,
+            half_y: size_y / 2.0,
+            pad_half_width: pad_width / 2.0,
+            pad_friction,
+            penetration: 0.04e-3,
+            noise: SqueezeNoise::default(),
+        }
+    }
+
+    fn body_corners(&self) -> [Vector2<f64>; 4] {
+        let (a, b) = (self.half_x, self.half_y);
+        // Counter-clockwise.
+        [
+            Vector2::new(a, b),
+            Vector2::new(-a, b),
+            Vector2::new(-a, -b),
+            Vector2::new(a, -b),
+        ]
+    }
+
+    fn corners(&self, s: &Vector3<f64>) -> [Vector2<f64>; 4] {
+        let r = rotation(s.z);
+        let c = s.xy();
+        self.body_corners().map(|b| c + r * b)
+    }
+
+    /// The contact of the pad on `side` (+1: at +x, pushing towards −x) with
+    /// the box, for a pad face spanning `|y| ≤ p`; `None` when the box does
+    /// not reach into the pad's span.
+    fn contact(&self, s: &Vector3<f64>, side: f64, p: f64) -> Option<Contact> {
+        let corners = self.corners(s);
+        // Candidates: corners inside the span, and where edges cross its
+        // borders; the pad touches the one farthest out.
+        // At most 4 corners and 8 crossings: no allocation per contact.
+        let mut store = [(0.0, Vector2::zeros(), None, None); 12];
+        let mut count = 0;
+        let mut push_candidate = |c: (f64, Vector2<f64>, Option<usize>, Option<usize>)| {
+            store[count] = c;
+            count += 1;
+        };
+        for (i, c) in corners.iter().enumerate() {
+            if c.y.abs() <= p {
+                push_candidate((side * c.x, *c, Some(i), None));
+            }
+        }
+        for i in 0..4 {
+            let (a, b) = (corners[i], corners[(i + 1) % 4]);
+            for border in [-p, p] {
+                if (a.y - border) * (b.y - border) < 0.0 {
+                    let t = (border - a.y) / (b.y - a.y);
+                    let point = a + (b - a) * t;
+                    push_candidate((side * point.x, point, None, Some(i)));
+                }
+            }
+        }
+        let candidates = &store[..count];
+        let reach = candidates
+            .iter()
+            .map(|c| c.0)
+            .fold(f64::NEG_INFINITY, f64::max);
+        if !reach.is_finite() {
+            return None;
+        }
+        let mut ties = candidates.iter().filter(|c| c.0 >= reach - FACE_TOLERANCE);
+        let first = *ties.next()?;
+        let push = Vector2::new(-side, 0.0);
+        let (lo, hi) = ties.fold((first.1.y, first.1.y), |acc, c| {
+            (acc.0.min(c.1.y), acc.1.max(c.1.y))
+        });
+        if hi - lo > FACE_TOLERANCE {
+            // A face flat on the pad: the centre of the touching stretch.
+            let x = first.1.x;
+            return Some(Contact {
+                point: Vector2::new(x, (lo + hi) / 2.0),
+                normal: push,
+                corner: None,
+                reach,
+            });
+        }
+        let (_, point, corner, edge) = first;
+        let normal = match (corner, edge) {
+            (Some(_), _) => push,
+            (None, Some(i)) => {
+                // The face's inward normal (corners are counter-clockwise).
+                let d = corners[(i + 1) % 4] - corners[i];
+                Vector2::new(-d.y, d.x).normalize()
+            }
+            (None, None) => push,
+        };
+        Some(Contact {
+            point,
+            normal,
+            corner,
+            reach,
+        })
+    }
+
+    /// One quasi-static step: the pad on `side` moves `delta` towards the
+    /// mid-line, pushing the box through `contact`.
+    fn push(&self, s: &mut Vector3<f64>, contact: &Contact, side: f64, delta: f64, c2: f64) {
+        let v_pad = Vector2::new(-side, 0.0);
+        let r = contact.point - s.xy();
+        let q = Vector2::new(-r.y, r.x);
+        // Contact-point velocity of the box per unit force at the contact,
+        // through the limit surface: v = A f.
+        let a = Matrix2::identity() + q * q.transpose() / c2;
+        let n = contact.normal;
+        let t = Vector2::new(-n.y, n.x);
+        let stick = a.try_inverse().map(|inv| inv * v_pad);
+        let force = match stick {
+            Some(f) if f.dot(&n) > 0.0 && f.dot(&t).abs() <= self.pad_friction * f.dot(&n) => f,
+            Some(f) => {
+                // Slides: the force on the edge of the friction cone, scaled
+                // so the contact keeps pace with the pad along the normal.
+                let edge = n + t * self.pad_friction * f.dot(&t).signum();
+                let along = (a * edge).dot(&n);
+                if along <= 1e-12 {
+                    return;
+                }
+                edge * (v_pad.dot(&n) / along)
+            }
+            None => return,
+        };
+        let omega = cross(&r, &force) / c2;
+        s.x += force.x * delta;
+        // A face that comes flat onto the pad stays there (a line contact
+        // pushes without turning): the turn stops at the next multiple of
+        // 90°.
+        let turn = omega * delta;
+        let quarter = std::f64::consts::FRAC_PI_2;
+        let next_flat = if turn > 0.0 {
+            (s.z / quarter + 1e-12).floor() * quarter + quarter
+        } else {
+            (s.z / quarter - 1e-12).ceil() * quarter - quarter
+        };
+        s.z = if (s.z + turn - next_flat) * turn.signum() > 0.0 {
+            next_flat
+        } else {
+            s.z + turn
+        };
+        // A corner on the pad's face drags the box along the jaws as it
+        // pivots. A pad edge on a tilted face does not: the sim cell's boxes
+        // pushed that way end within 0.9 mm of their starting y where a
+        // sticking contact would drag them 2 mm (the edge slides along the
+        // face); `SqueezeNoise::y_per_turn` carries the residual.
+        if contact.corner.is_some() {
+            s.y += force.y * delta;
+        }
+    }
+
+    /// The nearest minimum of the width function in the squeeze's basin:
+    /// `(θ_final, width)`.
+    fn settle(&self, theta: f64) -> (f64, f64) {
+        let psi = (self.half_y / self.half_x).atan();
+        let k = (theta / std::f64::consts::PI).round();
+        let r = theta - k * std::f64::consts::PI;
+        if r.abs() < psi {
+            (k * std::f64::consts::PI, 2.0 * self.half_x)
+        } else {
+            (
+                k * std::f64::consts::PI + r.signum() * std::f64::consts::FRAC_PI_2,
+                2.0 * self.half_y,
+            )
+        }
+    }
+
+    /// The nominal squeeze from planar state `s0`: no noise, the pads'
+    /// edges where they are.
+    ///
+    /// ```
+    /// use nalgebra::Vector3;
+    /// use sigmatask::estimate::grasp::{SqueezeKind, SqueezeModel};
+    /// let model = SqueezeModel::new(0.02, 0.05, 0.02, 0.8);
+    /// // 20° off and 3 mm off-centre: turned square and centred.
+    /// let end = model.squeeze(&Vector3::new(0.003, 0.0, 20f64.to_radians()));
+    /// assert_eq!(end.kind, SqueezeKind::Aligned);
+    /// assert!(end.state.x.abs() < 1e-9 && end.state.z.abs() < 1e-9);
+    /// assert!((end.width - 0.01996).abs() < 1e-9);
+    /// // 60° off: a corner on each pad face holds it where it is.
+    /// assert_eq!(model.squeeze(&Vector3::new(0.0, 0.0, 60f64.to_radians())).kind, SqueezeKind::Jammed);
+    /// ```
+    pub fn squeeze(&self, s0: &Vector3<f64>) -> Squeeze {
+        self.run(s0, self.pad_half_width)
+    }
+
+    /// A draw of the stochastic squeeze: the pads' effective edges, then
+    /// the residual spread of [`SqueezeNoise`].
+    ///
+    /// ```
+    /// use nalgebra::Vector3;
+    /// use rand::SeedableRng;
+    /// use sigmatask::estimate::grasp::SqueezeModel;
+    /// let model = SqueezeModel::new(0.02, 0.05, 0.02, 0.8);
+    /// let mut rng = rand::rngs::StdRng::seed_from_u64(1);
+    /// let end = model.squeeze_noisy(&Vector3::new(0.002, 0.001, 0.1), &mut rng);
+    /// assert!(end.state.x.abs() < 0.3e-3 && end.state.z.abs() < 0.01);
+    /// ```
+    pub fn squeeze_noisy<R: Rng + ?Sized>(&self, s0: &Vector3<f64>, rng: &mut R) -> Squeeze {
+        let mut normal = || rng.sample::<f64, _>(StandardNormal);
+        let noise = self.noise;
+        let p = (self.pad_half_width + noise.edge * normal()).max(1e-4);
+        let mut end = self.run(s0, p);
+        match end.kind {
+            SqueezeKind::Aligned => {
+                let turned = (end.state.z - s0.z).abs();
+                let pivot = (end.state.y - s0.y).abs();
+                let sigma_y =
+                    noise.aligned_y + noise.pivot_fraction * pivot + noise.y_per_turn * turned;
+                let sigma_x = noise.aligned_x + noise.aligned_x_per_turn * turned;
+                let sigma_yaw = noise.aligned_yaw + noise.aligned_yaw_per_turn * turned;
+                end.state.x += sigma_x * normal();
+                end.state.y += sigma_y * normal();
+                end.state.z += sigma_yaw * normal();
+            }
+            SqueezeKind::Jammed => {
+                end.state.y += noise.jammed_y * normal();
+                end.state.z += noise.jammed_yaw * normal();
+                end.width = self.gap(&end.state, p) - self.penetration;
+            }
+            SqueezeKind::Missed => {}
+        }
+        end
+    }
+
+    /// The distance between the pads when both touch the box at `s`.
+    fn gap(&self, s: &Vector3<f64>, p: f64) -> f64 {
+        match (self.contact(s, 1.0, p), self.contact(s, -1.0, p)) {
+            (Some(r), Some(l)) => r.reach + l.reach,
+            _ => 0.0,
+        }
+    }
+
+    fn run(&self, s0: &Vector3<f64>, p: f64) -> Squeeze {
+        let missed = Squeeze {
+            state: *s0,
+            width: 0.0,
+            kind: SqueezeKind::Missed,
+        };
+        let (Some(right), Some(left)) = (self.contact(s0, 1.0, p), self.contact(s0, -1.0, p))
+        else {
+            return missed;
+        };
+        let c = friction_radius(self.half_x, self.half_y);
+        let c2 = c * c;
+        let mut s = *s0;
+        // The nearer pad touches first, at pad offset d; both close at the
+        // same rate, so the box is pushed until the far pad touches.
+        let (pusher, far) = if right.reach >= left.reach {
+            (1.0, -1.0)
+        } else {
+            (-1.0, 1.0)
+        };
+        let mut d = right.reach.max(left.reach);
+        let limit = 20_000;
+        for _ in 0..limit {
+            let Some(far_contact) = self.contact(&s, far, p) else {
+                return Squeeze { state: s, ..missed };
+            };
+            let gap = d - far_contact.reach;
+            if gap <= CONTACT_GAP {
+                break;
+            }
+            // The box moves towards the far pad as the far pad moves in.
+            let delta = PUSH_STEP.min(gap / 2.0);
+            let Some(contact) = self.contact(&s, pusher, p) else {
+                return Squeeze { state: s, ..missed };
+            };
+            self.push(&mut s, &contact, pusher, delta, c2);
+            d -= delta;
+        }
+        let (Some(right), Some(left)) = (self.contact(&s, 1.0, p), self.contact(&s, -1.0, p))
+        else {
+            return Squeeze { state: s, ..missed };
+        };
+        let (theta_final, aligned_width) = self.settle(s.z);
+        // Within a degree of square the pads' compliance lays the face flat.
+        let already = (s.z - theta_final).abs() < ALIGNED_WITHIN;
+        let cone = self.pad_friction.atan();
+        let line = (right.point - left.point).normalize();
+        let inside = |v: Vector2<f64>, n: Vector2<f64>| v.dot(&n).clamp(-1.0, 1.0).acos() <= cone;
+        let jammed = !already && inside(line, left.normal) && inside(-line, right.normal);
+        if jammed {
+            let held = Vector3::new(0.0, s.y, s.z);
+            return Squeeze {
+                state: held,
+                width: self.gap(&held, p) - self.penetration,
+                kind: SqueezeKind::Jammed,
+            };
+        }
+        // A corner pinned on one pad's face while the other contact slides:
+        // the box pivots about it, so that corner keeps its place along the
+        // jaws.
+        let y = match (right.corner, left.corner) {
+            (Some(i), None) | (None, Some(i)) => {
+                let (pinned, corner) = if right.corner.is_some() {
+                    (right.point, i)
+                } else {
+                    (left.point, i)
+                };
+                pinned.y - (rotation(theta_final) * self.body_corners()[corner]).y
+            }
+            _ => s.y,
+        };
+        Squeeze {
+            state: Vector3::new(0.0, y, theta_final),
+            width: aligned_width - self.penetration,
+            kind: SqueezeKind::Aligned,
+        }
+    }
+}
+
+/// The planar state `(x, y, θ)` of a gripper-frame pose: its position in
+/// the gripper's xy plane and the angle of its x axis there.
+///
+/// ```
+/// use nalgebra::{Isometry3, Vector3};
+/// use sigmatask::estimate::grasp::planar_state;
+/// let pose = Isometry3::new(Vector3::new(0.001, 0.002, -0.03), Vector3::z() * 0.3);
+/// assert!((planar_state(&pose) - Vector3::new(0.001, 0.002, 0.3)).norm() < 1e-12);
+/// ```
+pub fn planar_state(pose: &Isometry3<f64>) -> Vector3<f64> {
+    let r = pose.rotation.to_rotation_matrix();
+    Vector3::new(
+        pose.translation.x,
+        pose.translation.y,
+        r[(1, 0)].atan2(r[(0, 0)]),
+    )
+}
+
+/// `pose` moved in the gripper's xy plane from planar state `from` to
+/// `to`: turned about the gripper's z by the change of θ, height and tilt
+/// kept.
+///
+/// ```
+/// use nalgebra::{Isometry3, Vector3};
+/// use sigmatask::estimate::grasp::{moved, planar_state};
+/// let pose = Isometry3::new(Vector3::new(0.001, 0.002, -0.03), Vector3::new(0.01, 0.0, 0.3));
+/// let to = Vector3::new(0.0, 0.004, 0.0);
+/// let after = moved(&pose, &planar_state(&pose), &to);
+/// assert!((planar_state(&after) - to).norm() < 1e-12);
+/// assert_eq!(after.translation.z, -0.03);
+/// ```
+pub fn moved(pose: &Isometry3<f64>, from: &Vector3<f64>, to: &Vector3<f64>) -> Isometry3<f64> {
+    let turn = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), to.z - from.z);
+    Isometry3::from_parts(
+        Translation3::new(to.x, to.y, pose.translation.z),
+        turn * pose.rotation,
+    )
+}
+
+/// What the measured width did to the belief.
+#[derive(Debug, Clone, PartialEq)]
+pub enum GraspUpdate {
+    /// The particles moved by the squeeze and weighted by the width.
+    Updated(GraspPosterior),
+    /// No particle predicts a width near the measured one.
+    Inconsistent {
+        /// The measured width (m).
+        measured: f64,
+        /// The nearest predicted width (m).
+        nearest: f64,
+    },
+}
+
+/// The held belief after a grasp, with what the filter saw.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GraspPosterior {
+    /// The particles, gripper frame.
+    pub particles: Particles,
+    /// The effective sample size after weighting, before any resampling.
+    pub ess: f64,
+    /// Whether the particles were resampled (ESS below N/2).
+    pub resampled: bool,
+    /// Posterior mass of each outcome: aligned, jammed, missed.
+    pub outcome_mass: [f64; 3],
+    /// `log p(width | prior)`.
+    pub log_evidence: f64,
+}
+
+/// Particles per independently seeded chunk: the result does not depend on
+/// the number of threads.
+const CHUNK: usize = 512;
+
+/// The grasp filter: each particle (a gripper-frame pose of the box) is
+/// squeezed by a draw of the model, weighted by the measured width with
+/// `σ_d = sigma_width`, and the set is resampled when the effective sample
+/// size falls below N/2. Seeded: the same inputs give the same posterior
+/// on any number of threads.
+///
+/// ```
+/// use nalgebra::{Isometry3, Matrix3, Vector3};
+/// use rand::SeedableRng;
+/// use sigmatask::belief::PoseGaussian;
+/// use sigmatask::estimate::grasp::{update, GraspUpdate, SqueezeModel};
+/// let prior = PoseGaussian::new(Isometry3::translation(0.0, 0.0, -0.03),
+///     Matrix3::from_diagonal(&Vector3::new(1e-6, 1e-6, 0.003)), Matrix3::identity() * 4e-6).unwrap();
+/// let particles = prior.sample(2000, &mut rand::rngs::StdRng::seed_from_u64(1));
+/// let model = SqueezeModel::new(0.02, 0.05, 0.02, 0.8);
+/// let GraspUpdate::Updated(post) = update(&particles, &model, 0.02, 0.5e-3, 7) else { panic!() };
+/// let fit = post.particles.fit_gaussian().unwrap();
+/// assert!(fit.cov_trans()[(0, 0)].sqrt() < 0.1e-3); // 2 mm across the jaws → < 0.1 mm
+/// // A width no particle predicts is reported, not averaged into NaN.
+/// assert!(matches!(update(&particles, &model, 0.035, 0.5e-3, 7), GraspUpdate::Inconsistent { .. }));
+/// ```
+pub fn update(
+    prior: &Particles,
+    model: &SqueezeModel,
+    measured: f64,
+    sigma_width: f64,
+    seed: u64,
+) -> GraspUpdate {
+    let poses = prior.poses();
+    let predicted: Vec<(Isometry3<f64>, Squeeze)> = poses
+        .par_chunks(CHUNK)
+        .enumerate()
+        .flat_map_iter(|(chunk, slice)| {
+            let mut rng = StdRng::seed_from_u64(
+                seed ^ (chunk as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15),
+            );
+            slice
+                .iter()
+                .map(|pose| {
+                    let from = planar_state(pose);
+                    let end = model.squeeze_noisy(&from, &mut rng);
+                    (moved(pose, &from, &end.state), end)
+                })
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    let sigma = sigma_width.max(1e-9);
+    let log_likelihoods: Vec<f64> = predicted
+        .iter()
+        .map(|(_, end)| {
+            let r = (measured - end.width) / sigma;
+            -0.5 * r * r
+        })
+        .collect();
+    let nearest = predicted
+        .iter()
+        .map(|(_, end)| end.width)
+        .min_by(|a, b| (a - measured).abs().total_cmp(&(b - measured).abs()))
+        .unwrap_or(0.0);
+    // Beyond 8σ from every prediction the measurement contradicts the
+    // belief (a likelihood of e^-32 is no evidence for anything).
+    if !measured.is_finite() || ((measured - nearest) / sigma).abs() > 8.0 {
+        return GraspUpdate::Inconsistent { measured, nearest };
+    }
+    let mut weights = prior.weights().clone();
+    let log_evidence = match weights.update(&log_likelihoods) {
+        Update::Updated { log_evidence } => log_evidence,
+        Update::Contradicted => return GraspUpdate::Inconsistent { measured, nearest },
+    };
+    let normalized = weights.normalized();
+    let mut outcome_mass = [0.0; 3];
+    for ((_, end), w) in predicted.iter().zip(&normalized) {
+        let k = match end.kind {
+            SqueezeKind::Aligned => 0,
+            SqueezeKind::Jammed => 1,
+            SqueezeKind::Missed => 2,
+        };
+        outcome_mass[k] += w;
+    }
+    let ess = weights.effective_sample_size();
+    let moved_poses: Vec<Isometry3<f64>> = predicted.into_iter().map(|(p, _)| p).collect();
+    let n = moved_poses.len();
+    let mut particles = Particles::from_log_weights(moved_poses, weights.log_values().to_vec())
+        .unwrap_or_else(|_| Particles::uniform(Vec::new()));
+    let resampled = ess < n as f64 / 2.0;
+    if resampled {
+        let mut rng = StdRng::seed_from_u64(seed.wrapping_add(0x5EED));
+        particles.resample(n, &mut rng);
+    }
+    GraspUpdate::Updated(GraspPosterior {
+        particles,
+        ess,
+        resampled,
+        outcome_mass,
+        log_evidence,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn model() -> SqueezeModel {
+        SqueezeModel::new(0.02, 0.05, 0.02, 0.8)
+    }
+
+    #[test]
+    fn frictionless_jaws_follow_the_squeeze_function() {
+        // Goldberg: with no friction the box turns to the nearest minimum
+        // of w(θ) = a|sin θ| + b|cos θ| and ends on the mid-line.
+        let mut m = model();
+        m.pad_friction = 0.0;
+        let psi = (25.0f64 / 10.0).atan();
+        for i in 0..90 {
+            let theta = (-89.0 + 2.0 * i as f64 + 0.37).to_radians();
+            for offset in [-0.004, 0.0, 0.003] {
+                let end = m.squeeze(&Vector3::new(offset, 0.002, theta));
+                assert_eq!(end.kind, SqueezeKind::Aligned, "{theta} {offset}");
+                let (expected, width) = if theta.abs() < psi {
+                    (0.0, 0.02)
+                } else {
+                    (theta.signum() * std::f64::consts::FRAC_PI_2, 0.05)
+                };
+                assert!(
+                    (end.state.z - expected).abs() < 1e-12,
+                    "{}",
+                    theta.to_degrees()
+                );
+                assert!(end.state.x.abs() < 1e-12);
+                assert!((end.width + m.penetration - width).abs() < 1e-12);
+            }
+        }
+    }
+
+    #[test]
+    fn friction_jams_a_corner_on_the_pad_face() {
+        let m = model();
+        // Below the corner-on-face range it aligns; beyond it, it jams
+        // (the sim cell: aligned at 46°, jammed at 55–85°).
+        for deg in [0.0, 10.0, 20.0, 30.0, 40.0, 45.0, -40.0] {
+            let end = m.squeeze(&Vector3::new(0.0, 0.0, f64::to_radians(deg)));
+            assert_eq!(end.kind, SqueezeKind::Aligned, "{deg}°");
+        }
+        for deg in [55.0, 70.0, 85.0, -60.0] {
+            let end = m.squeeze(&Vector3::new(0.0, 0.0, f64::to_radians(deg)));
+            assert_eq!(end.kind, SqueezeKind::Jammed, "{deg}°");
+            // The width is the box's extent across the jaws at that yaw.
+            let t = end.state.z;
+            let w = 2.0 * (0.01 * t.cos().abs() + 0.025 * t.sin().abs());
+            assert!((end.width + m.penetration - w).abs() < 1e-9, "{deg}°");
+        }
+    }
+
+    #[test]
+    fn the_first_pad_turns_the_box_while_it_pushes() {
+        // 50° is in the jam range when both pads touch at once; pushed 8 mm
+        // by one pad first, the box turns towards the pad and aligns.
+        let m = model();
+        let centred = m.squeeze(&Vector3::new(0.0, 0.0, 50f64.to_radians()));
+        let pushed = m.squeeze(&Vector3::new(0.008, 0.0, 50f64.to_radians()));
+        assert_eq!(centred.kind, SqueezeKind::Jammed);
+        assert_eq!(pushed.kind, SqueezeKind::Aligned);
+    }
+
+    #[test]
+    fn a_corner_pinned_on_one_pad_shifts_the_box_along_the_jaws() {
+        // Sim cell, 40° with the box 5 mm along the jaws: one corner sits
+        // on a pad face and the box pivots about it, ending 11.9 mm further
+        // along (measured 11.9; the pivot geometry gives 12.3).
+        let m = model();
+        let end = m.squeeze(&Vector3::new(0.0, -0.005, 40f64.to_radians()));
+        assert_eq!(end.kind, SqueezeKind::Aligned);
+        assert!(
+            (end.state.y - (-0.0173)).abs() < 1e-3,
+            "{} mm",
+            end.state.y * 1e3
+        );
+        // Centred, both contacts slide alike: no shift.
+        let centred = m.squeeze(&Vector3::new(0.0, 0.0, 40f64.to_radians()));
+        assert!(centred.state.y.abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_box_beside_the_pads_is_missed() {
+        let end = model().squeeze(&Vector3::new(0.0, 0.05, 0.0));
+        assert_eq!(end.kind, SqueezeKind::Missed);
+        assert_eq!(end.width, 0.0);
+    }
+
+    #[test]
+    fn the_filter_is_independent_of_the_thread_count() {
+        use crate::belief::PoseGaussian;
+        use nalgebra::Matrix3;
+        let prior = PoseGaussian::new(
+            Isometry3::translation(0.0, 0.0, -0.03),
+            Matrix3::from_diagonal(&Vector3::new(1e-6, 1e-6, 0.01)),
+            Matrix3::identity() * 4e-6,
+        )
+        .expect("valid");
+        let particles = prior.sample(3000, &mut StdRng::seed_from_u64(3));
+        let run = |threads: usize| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .expect("pool")
+                .install(|| update(&particles, &model(), 0.02, 0.5e-3, 11))
+        };
+        assert_eq!(run(1), run(3));
+    }
+
+    #[test]
+    fn a_wide_yaw_prior_squeezed_square_keeps_both_ways_round() {
+        use crate::belief::{FitConfig, Fitted, PoseGaussian};
+        use nalgebra::Matrix3;
+        // Yaw σ ≈ 70°: a 20 mm reading means the box is square, either way
+        // round (θ = 0 or π); the belief keeps both and the fit says so.
+        let prior = PoseGaussian::new(
+            Isometry3::new(Vector3::new(0.0, 0.0, -0.03), Vector3::z() * 0.3),
+            Matrix3::from_diagonal(&Vector3::new(1e-6, 1e-6, 1.5)),
+            Matrix3::identity() * 1e-6,
+        )
+        .expect("valid");
+        let particles = prior.sample(4000, &mut StdRng::seed_from_u64(8));
+        let GraspUpdate::Updated(post) = update(&particles, &model(), 0.01996, 0.5e-3, 2) else {
+            panic!("consistent");
+        };
+        assert!(post.outcome_mass[0] > 0.99, "{:?}", post.outcome_mass);
+        let report = post.particles.fit(&FitConfig::default()).expect("fits");
+        let Fitted::Mixture(components) = &report.fitted else {
+            panic!("two modes expected: {:?}", report.diagnostics);
+        };
+        let shown: Vec<(f64, f64)> = components
+            .iter()
+            .map(|c| (c.weight, planar_state(c.gaussian.mean()).z))
+            .collect();
+        // Boxes squared from afar spread more in yaw than those squared from
+        // near, so the θ = 0 mode may take two components of its own.
+        assert!(components.len() >= 2, "{shown:?}");
+        let yaws: Vec<f64> = components
+            .iter()
+            .map(|c| planar_state(c.gaussian.mean()).z.abs())
+            .collect();
+        assert!(
+            yaws.iter().any(|y| *y < 0.01)
+                && yaws.iter().any(|y| (y - std::f64::consts::PI).abs() < 0.01),
+            "{yaws:?}"
+        );
+    }
+}

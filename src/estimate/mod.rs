@@ -1,0 +1,8 @@
+//! Estimators: the models that turn a cell's measurements into belief
+//! updates. Each knows the belief math and the parts' geometry, never the
+//! language, the executor or a cell (`tests/architecture.rs`).
+//!
+//! - [`grasp`]: the quasi-static squeeze of a box between two parallel jaws
+//!   and the particle filter weighted by the measured finger width.
+
+pub mod grasp;
