@@ -11,6 +11,7 @@
 //! (a description that cannot serve the task).
 
 mod expect;
+mod insert;
 mod steps;
 pub mod store;
 pub mod trace;
@@ -70,7 +71,10 @@ pub fn unavailable_reason(kind: &StepKind) -> Option<&'static str> {
             Some("hand-eye calibration (AX = XB with the covariance of X)")
         }
         StepKind::Touch { .. } => Some("touch localization (Scaling Series)"),
-        StepKind::Insert(_) => Some("insertion search patterns"),
+        StepKind::Insert(insert) if insert.pairs.len() > 1 => {
+            Some("the second pin's rotation search (pins=2)")
+        }
+        StepKind::Insert(_) => None,
     }
 }
 
@@ -237,10 +241,11 @@ pub fn run(
                 subjects_of(&[*part]),
                 unavailable_reason(&step.kind).unwrap_or("this step"),
             ),
-            StepKind::Insert(insert) => steps::not_available(
+            StepKind::Insert(insert) if insert.pairs.len() > 1 => steps::not_available(
                 subjects_of(&[insert.moving, insert.target]),
                 unavailable_reason(&step.kind).unwrap_or("this step"),
             ),
+            StepKind::Insert(insert) => insert::insert(&mut ctx, insert)?,
             StepKind::Calibrate { .. } => steps::not_available(
                 Vec::new(),
                 unavailable_reason(&step.kind).unwrap_or("this step"),

@@ -22,7 +22,7 @@ pub(super) struct StepResult {
 }
 
 impl StepResult {
-    fn new(subjects: Vec<String>) -> StepResult {
+    pub(super) fn new(subjects: Vec<String>) -> StepResult {
         StepResult {
             outcome: StepOutcome::Ok,
             log: StepLog::default(),
@@ -31,7 +31,7 @@ impl StepResult {
         }
     }
 
-    fn fault(mut self, error: CellError) -> StepResult {
+    pub(super) fn fault(mut self, error: CellError) -> StepResult {
         self.outcome = StepOutcome::CellFault {
             error: error.to_string(),
         };

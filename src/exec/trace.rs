@@ -167,6 +167,11 @@ pub enum StepOutcome {
         /// The belief mass the pattern covered.
         covered_mass: f64,
     },
+    /// The hole was found but the part stuck before reaching depth.
+    Jammed {
+        /// How deep it went past the hole's mouth (m).
+        depth_m: f64,
+    },
     /// A measurement no hypothesis of the belief explains.
     MeasurementInconsistent {
         /// What was measured and what was expected.
@@ -200,6 +205,7 @@ impl StepOutcome {
         match self {
             StepOutcome::Ok => "ok",
             StepOutcome::HoleNotFound { .. } => "hole not found",
+            StepOutcome::Jammed { .. } => "jammed",
             StepOutcome::MeasurementInconsistent { .. } => "inconsistent",
             StepOutcome::GraspMissed { .. } => "grasp missed",
             StepOutcome::CellFault { .. } => "cell fault",

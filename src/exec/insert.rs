@@ -1,0 +1,443 @@
+//! `insert pin A.F onto B.F`: find the hole with a compliant search whose
+//! pattern is fitted to the belief of where the held feature lies relative
+//! to the target's, then push the part home.
+//!
+//! 1. **Plan.** The tool pose that puts the held feature on the target
+//!    feature's axis, at the beliefs' means, its axis turned parallel.
+//! 2. **Belief of the offset.** Samples of the held feature's offset from
+//!    the target feature in the target's plane, each from a draw of the held
+//!    belief (particles or Gaussian, gripper frame), the robot's
+//!    positioning error and the target's belief: exact in distribution, so
+//!    a non-Gaussian held belief is covered honestly.
+//! 3. **Region and pattern.** The minimum-area ellipse enclosing the
+//!    `coverage` mass of the samples (clarabel), the circular or elliptical
+//!    pattern of spacing `pitch` (default: the radial clearance, which
+//!    SIMULATION.md measured to be safe where twice it is marginal) inside
+//!    it, with its predicted expected time and the lower bound.
+//! 4. **Motion.** Lift clear, move above, descend to contact (guarded),
+//!    follow the pattern pressing with `force` until the depth drops (the
+//!    hole is found) or the path or `timeout` runs out, then push to depth
+//!    with the wrist re-centred where the hand is.
+
+use super::steps::StepResult;
+use super::store::Representation;
+use super::trace::{PoseRecord, StepOutcome};
+use super::{Context, ExecError};
+use crate::belief::PoseGaussian;
+use crate::cell::{
+    CancelToken, CompliantPath, FeatureGeometry, FeatureShape, GuardedMove, GuardedOutcome,
+    PathOutcome, StopCondition, StopReason,
+};
+use crate::check::{Insert, Spiral};
+use crate::search::pattern::lower_bound_length;
+use crate::search::region::coverage_region;
+use crate::search::{Ellipse, Pattern};
+use nalgebra::{
+    Isometry3, Matrix2, Matrix3, Point3, Translation3, Unit, UnitQuaternion, Vector2, Vector3,
+};
+use serde_json::json;
+
+/// Samples of the offset belief.
+const OFFSET_SAMPLES: usize = 2000;
+/// The held feature starts this far above the target feature, plus 3σ of
+/// the height offset (m).
+const APPROACH_GAP: f64 = 0.005;
+/// How far above everything the held part travels (m).
+const TRAVEL_CLEARANCE: f64 = 0.02;
+/// Guarded approach: speed (m/s) and the force that means contact (N).
+const APPROACH_SPEED: f64 = 0.005;
+const CONTACT_FORCE: f64 = 2.0;
+/// The depth drop that means the hole is found (m): SIMULATION.md's
+/// detector (0.4 mm) at 0.5 mm clearance.
+const DEPTH_DROP: f64 = 0.4e-3;
+/// A lateral catch: the force, as a share of the cell's limit, at which the
+/// press lifts off (how many times before giving up), and how far (m).
+const CATCH_FRACTION: f64 = 0.75;
+const MAX_CATCHES: usize = 20;
+const LIFT_OFF: f64 = 1e-3;
+/// Push-in: speed (m/s) and how short of full depth still counts (m).
+const PUSH_SPEED: f64 = 0.005;
+const DEPTH_TOLERANCE: f64 = 1.5e-3;
+
+/// The point of a feature where pin meets hole: a pin's tip, a hole's
+/// mouth; and its outward direction along the part's z.
+fn feature_end(feature: &FeatureGeometry) -> (Vector3<f64>, f64) {
+    let outward = if feature.position.z >= 0.0 { 1.0 } else { -1.0 };
+    match feature.shape {
+        FeatureShape::Pin => (
+            feature.position + Vector3::z() * outward * feature.length,
+            outward,
+        ),
+        FeatureShape::Hole => (feature.position, outward),
+    }
+}
+
+/// `n` draws of a belief's poses.
+fn draws(
+    representation: &Representation,
+    n: usize,
+    rng: &mut rand::rngs::StdRng,
+) -> Vec<Isometry3<f64>> {
+    match representation {
+        Representation::Gaussian(g) => g.sample(n, rng).poses().to_vec(),
+        Representation::Particles(p) => {
+            let picks = p.weights().systematic_indices(n, rng);
+            picks.iter().map(|&i| p.poses()[i]).collect()
+        }
+    }
+}
+
+/// The smallest rotation taking unit vector `from` to `to`.
+fn turning(from: &Vector3<f64>, to: &Vector3<f64>) -> UnitQuaternion<f64> {
+    UnitQuaternion::rotation_between(from, to).unwrap_or_else(UnitQuaternion::identity)
+}
+
+/// The mass of `samples` within `half_width` of the path `points`.
+fn mass_near(samples: &[Vector2<f64>], points: &[Vector2<f64>], half_width: f64) -> f64 {
+    if samples.is_empty() {
+        return 0.0;
+    }
+    let r2 = half_width * half_width;
+    let near = samples
+        .iter()
+        .filter(|s| points.iter().any(|p| (*p - **s).norm_squared() <= r2))
+        .count();
+    near as f64 / samples.len() as f64
+}
+
+/// `insert pin …`: see the module documentation.
+pub(super) fn insert(ctx: &mut Context<'_>, insert: &Insert) -> Result<StepResult, ExecError> {
+    let moving = ctx.geometry[insert.moving].clone();
+    let target = ctx.geometry[insert.target].clone();
+    let mut result = StepResult::new(vec![moving.name.clone(), target.name.clone()]);
+    let Some(pair) = insert.pairs.first() else {
+        return Err(ExecError::Internal("an insertion without features".into()));
+    };
+    if insert.pairs.len() > 1 {
+        result.outcome = StepOutcome::NotAvailable {
+            what: "the second pin's rotation search (pins=2)".to_string(),
+        };
+        return Ok(result);
+    }
+    let (Some(moving_feature), Some(target_feature)) = (
+        moving.features.get(pair.moving),
+        target.features.get(pair.target),
+    ) else {
+        return Err(ExecError::Internal("a feature index out of range".into()));
+    };
+    let clearance = match (moving_feature.shape, target_feature.shape) {
+        (FeatureShape::Hole, FeatureShape::Pin) => moving_feature.radius - target_feature.radius,
+        _ => target_feature.radius - moving_feature.radius,
+    };
+    let (moving_point, moving_out) = feature_end(moving_feature);
+    let (target_point, target_out) = feature_end(target_feature);
+    let fit = ctx.config.fit.clone();
+
+    let Some(held) = ctx.store.get(&moving.name).cloned() else {
+        return Err(ExecError::Internal(format!(
+            "{} has no belief",
+            moving.name
+        )));
+    };
+    let Some((_, held_gaussian)) = ctx.store.as_gaussian(&moving.name, &fit, &mut result.log)
+    else {
+        return Err(ExecError::Internal(format!(
+            "{} has no belief",
+            moving.name
+        )));
+    };
+    // `as_gaussian` may have replaced particles by their fit; keep them.
+    ctx.store.set(&moving.name, held.clone());
+    let Some((_, base_from_target)) = ctx.store.as_gaussian(&target.name, &fit, &mut result.log)
+    else {
+        return Err(ExecError::Internal(format!(
+            "{} has no belief",
+            target.name
+        )));
+    };
+
+    let tool = match ctx.cell(|c| c.tool_pose()) {
+        Ok(t) => t,
+        Err(error) => return Ok(result.fault(error)),
+    };
+
+    // 1. The plan, at the means.
+    let target_mean = *base_from_target.mean();
+    let axis = target_mean.rotation * (Vector3::z() * target_out);
+    let held_mean = tool * held_gaussian.mean();
+    let opening = held_mean.rotation * (Vector3::z() * moving_out);
+    let align = turning(&opening, &(-axis));
+    let rotation = align * tool.rotation;
+    let point_now = held_mean * Point3::from(moving_point);
+    let point_turned =
+        tool.translation.vector + align * (point_now.coords - tool.translation.vector);
+    let goal = target_mean * Point3::from(target_point);
+
+    // 2. The offset belief at the planned contact pose (the gap closed).
+    let contact_tool = Isometry3::from_parts(
+        Translation3::from(tool.translation.vector + (goal.coords - point_turned)),
+        rotation,
+    );
+    let robot = &ctx.description.robot;
+    let base_from_gripper = PoseGaussian::new(
+        contact_tool,
+        Matrix3::identity() * robot.orientation_sigma_rad.powi(2),
+        Matrix3::identity() * robot.position_sigma_m.powi(2),
+    )
+    .map_err(|e| ExecError::Description(format!("robot positioning uncertainty: {e}")))?;
+    let n = OFFSET_SAMPLES;
+    let tools = base_from_gripper.sample(n, &mut ctx.rng);
+    let targets = base_from_target.sample(n, &mut ctx.rng);
+    let parts = draws(&held.representation, n, &mut ctx.rng);
+    let (mut offsets, mut heights) = (Vec::with_capacity(n), Vec::with_capacity(n));
+    for ((t, g), p) in tools.poses().iter().zip(targets.poses()).zip(&parts) {
+        let q = g.inverse() * (t * p * Point3::from(moving_point));
+        let d = q.coords - target_point;
+        offsets.push(Vector2::new(d.x, d.y));
+        heights.push(d.z * target_out);
+    }
+    let mean: Vector2<f64> = offsets.iter().sum::<Vector2<f64>>() / n as f64;
+    let cov = offsets
+        .iter()
+        .map(|o| (o - mean) * (o - mean).transpose())
+        .sum::<Matrix2<f64>>()
+        / (n as f64 - 1.0);
+    let height_sigma = {
+        let h = heights.iter().sum::<f64>() / n as f64;
+        (heights.iter().map(|x| (x - h).powi(2)).sum::<f64>() / (n as f64 - 1.0)).sqrt()
+    };
+
+    // 3. Region and pattern.
+    let options = &insert.search;
+    let k = options.coverage_sigma;
+    let region = match coverage_region(&offsets, k) {
+        Ok(region) => region,
+        Err(error) => {
+            result.log.approximations.push(format!(
+                "the enclosing ellipse could not be fitted ({error}); the {k}σ ellipse of the samples' Gaussian is searched"
+            ));
+            Ellipse::sigma(mean, &cov, k)
+        }
+    };
+    let w = options.pitch.unwrap_or(clearance).max(1e-5);
+    let pattern = match options.spiral {
+        Spiral::Circular => Pattern::circular(region, w),
+        Spiral::Elliptical => Pattern::elliptical(region, &cov, w),
+    };
+    let coverage = pattern.coverage(&cov);
+    let speed = options.speed;
+    let eigen = cov.symmetric_eigen();
+    let (s1, s2) = (
+        eigen.eigenvalues.max().max(0.0).sqrt(),
+        eigen.eigenvalues.min().max(1e-18).sqrt(),
+    );
+    let mut details = json!({
+        "clearance_m": clearance,
+        "spacing_m": w,
+        "offset_mean_m": [mean.x, mean.y],
+        "offset_cov_m2": [[cov[(0, 0)], cov[(0, 1)]], [cov[(1, 0)], cov[(1, 1)]]],
+        "sigma_ratio": s1 / s2,
+        "region": { "centre_m": [region.centre.x, region.centre.y], "angle_rad": region.angle, "major_m": region.major, "minor_m": region.minor },
+        "pattern": { "kind": pattern.kind, "length_m": coverage.length, "half_segment_m": pattern.half_segment, "largest_gap_m": coverage.largest_gap, "covered_mass": coverage.covered_mass },
+        "predicted_expected_time_s": coverage.expected_length / speed,
+        "lower_bound_s": lower_bound_length(&cov, w) / speed,
+        "contact_tool": PoseRecord::from(&contact_tool),
+    });
+
+    // 4. Motion: lift clear, over, down to the start of the approach.
+    let free = ctx
+        .config
+        .free_speed_m_s
+        .min(ctx.description.limits.max_speed_m_s);
+    let lowest_held = held_mean.translation.z - moving.size.norm() / 2.0;
+    let highest_target = target_mean.translation.z
+        + target.size.norm() / 2.0
+        + target
+            .features
+            .iter()
+            .filter(|f| f.shape == FeatureShape::Pin)
+            .map(|f| f.length)
+            .fold(0.0, f64::max);
+    let lift = (highest_target + TRAVEL_CLEARANCE - lowest_held).max(TRAVEL_CLEARANCE);
+    let travel_z = tool.translation.z + lift;
+    let up = Isometry3::from_parts(
+        Translation3::new(tool.translation.x, tool.translation.y, travel_z),
+        tool.rotation,
+    );
+    let over = Isometry3::from_parts(
+        Translation3::new(
+            contact_tool.translation.x,
+            contact_tool.translation.y,
+            travel_z,
+        ),
+        rotation,
+    );
+    let gap = APPROACH_GAP + 3.0 * height_sigma;
+    let start = Isometry3::from_parts(
+        Translation3::from(contact_tool.translation.vector + axis * gap),
+        rotation,
+    );
+    for pose in [up, over, start] {
+        if let Err(error) = ctx.cell(|c| c.move_to(&pose, free)) {
+            result.details = details;
+            return Ok(result.fault(error));
+        }
+    }
+    let down = Unit::new_normalize(-axis);
+    let approach = GuardedMove {
+        direction: down,
+        travel: gap + 3.0 * height_sigma + 0.003,
+        speed: APPROACH_SPEED,
+        stop: StopCondition::ForceAbove {
+            newtons: CONTACT_FORCE,
+        },
+    };
+    let touched = match ctx.cell(|c| c.guarded_move(&approach)) {
+        Ok(GuardedOutcome::Contact { base_from_tool, .. }) => Some(base_from_tool),
+        Ok(GuardedOutcome::NoContact { .. }) => None,
+        Err(error) => {
+            result.details = details;
+            return Ok(result.fault(error));
+        }
+    };
+
+    // The search. A rim that catches on the pin raises the lateral force
+    // towards the cell's limit: the press is lifted off, set down again
+    // where the hand is, and the pattern resumed.
+    let mut search_time = 0.0;
+    let mut catches = 0;
+    if let Some(contact) = touched {
+        let centre = contact.translation.vector;
+        let lateral = |q: &Vector2<f64>| {
+            let shift = target_mean.rotation * Vector3::new(q.x, q.y, 0.0);
+            Point3::from(centre - shift)
+        };
+        let waypoints: Vec<Point3<f64>> = pattern.waypoints.iter().map(lateral).collect();
+        let catch = CATCH_FRACTION * ctx.description.limits.max_force_n;
+        let t0 = ctx.cell.now();
+        let mut from = 0;
+        let (reached, found) = loop {
+            let remaining = (options.timeout - (ctx.cell.now() - t0)).max(0.0);
+            let path = CompliantPath {
+                waypoints_in_base: waypoints[from..].to_vec(),
+                speed,
+                press_force: options.force,
+                press_axis: down,
+            };
+            let stop = StopCondition::Any(vec![
+                StopCondition::DepthDrop { metres: DEPTH_DROP },
+                StopCondition::Timeout { seconds: remaining },
+                StopCondition::ForceAbove { newtons: catch },
+            ]);
+            let followed = match ctx.cell(|c| c.follow_compliant(&path, &stop, &CancelToken::new()))
+            {
+                Ok(outcome) => outcome,
+                Err(error) => {
+                    details["search_time_s"] = json!(ctx.cell.now() - t0);
+                    result.details = details;
+                    return Ok(result.fault(error));
+                }
+            };
+            match followed {
+                PathOutcome::Stopped {
+                    at_index,
+                    reason: StopReason::DepthDrop { .. },
+                    ..
+                } => break (from + at_index, true),
+                PathOutcome::Stopped {
+                    at_index,
+                    reason: StopReason::ForceAbove { .. },
+                    base_from_tool,
+                    ..
+                } if catches < MAX_CATCHES => {
+                    catches += 1;
+                    from += at_index;
+                    let lifted = Isometry3::from_parts(
+                        Translation3::from(base_from_tool.translation.vector + axis * LIFT_OFF),
+                        rotation,
+                    );
+                    if let Err(error) = ctx.cell(|c| c.move_to(&lifted, APPROACH_SPEED)) {
+                        result.details = details;
+                        return Ok(result.fault(error));
+                    }
+                    let again = GuardedMove {
+                        travel: 2.0 * LIFT_OFF,
+                        ..approach.clone()
+                    };
+                    if let Err(error) = ctx.cell(|c| c.guarded_move(&again)) {
+                        result.details = details;
+                        return Ok(result.fault(error));
+                    }
+                }
+                PathOutcome::Stopped { at_index, .. } => break (from + at_index, false),
+                PathOutcome::Completed { .. } | PathOutcome::Cancelled { .. } => {
+                    break (waypoints.len().saturating_sub(1), false);
+                }
+            }
+        };
+        search_time = ctx.cell.now() - t0;
+        let prefix = &pattern.waypoints[..(reached + 1).min(pattern.waypoints.len())];
+        let path_length: f64 = prefix.windows(2).map(|p| (p[1] - p[0]).norm()).sum();
+        details["search_time_s"] = json!(search_time);
+        details["path_length_m"] = json!(path_length);
+        details["catches"] = json!(catches);
+        if !found {
+            let covered_mass = mass_near(&offsets, prefix, w / 2.0);
+            details["covered_mass"] = json!(covered_mass);
+            result.details = details;
+            result.outcome = StepOutcome::HoleNotFound { covered_mass };
+            return Ok(result);
+        }
+        if let Some(q) = prefix.last() {
+            details["found_at_offset_m"] = json!([q.x, q.y]);
+        }
+    } else {
+        result.log.approximations.push(
+            "the approach met no resistance: the hole passed over the pin without a search"
+                .to_string(),
+        );
+    }
+    details["search_time_s"] = json!(search_time);
+
+    // Push home, from where the hand is.
+    let depth = moving_feature.length.min(target_feature.length);
+    let push = GuardedMove {
+        direction: down,
+        travel: depth + 3.0 * height_sigma + 0.002,
+        speed: PUSH_SPEED,
+        stop: StopCondition::ForceAbove {
+            newtons: options.force + 5.0,
+        },
+    };
+    let end = match ctx.cell(|c| c.guarded_move(&push)) {
+        Ok(GuardedOutcome::Contact { base_from_tool, .. })
+        | Ok(GuardedOutcome::NoContact { base_from_tool }) => base_from_tool,
+        Err(error) => {
+            result.details = details;
+            return Ok(result.fault(error));
+        }
+    };
+    // How far the held feature went past the target's end, by the planned
+    // geometry: known to 3σ of the height offset.
+    let reached = (end.translation.vector - contact_tool.translation.vector).dot(&down);
+    let tolerance = DEPTH_TOLERANCE.max(3.0 * height_sigma);
+    details["depth_m"] = json!(reached);
+    details["depth_tolerance_m"] = json!(tolerance);
+    if reached + tolerance < depth {
+        result.details = details;
+        result.outcome = StepOutcome::Jammed { depth_m: reached };
+        return Ok(result);
+    }
+    // In, the relative position is known to the clearance: uniform over a
+    // disc of radius c, σ = c/2 per axis.
+    details["relative_sigma_after_m"] = json!(clearance / 2.0);
+    details["relative_sigma_before_m"] = json!([s1, s2]);
+    result.log.approximations.push(format!(
+        "{} on {}: the relative position collapsed to the clearance (σ {:.2} mm); the parts' own beliefs are not fused with it",
+        moving.name,
+        target.name,
+        clearance / 2.0 * 1e3
+    ));
+    result.details = details;
+    Ok(result)
+}
