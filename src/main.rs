@@ -65,6 +65,35 @@ enum Command {
         #[arg(long, default_value_t = 0)]
         seed: u64,
     },
+    /// Run a task over many seeded trials, per variant of its options, and
+    /// print success, search time, its prediction and the lower bound.
+    ///
+    /// Every variant runs on the same seeds (trial i uses seed + i), each
+    /// trial in its own world: results do not depend on `--jobs`. Exit
+    /// status: 0 when every trial of every variant succeeds, 1 otherwise,
+    /// 2 on bad input.
+    Campaign {
+        /// The task file.
+        file: PathBuf,
+        /// Trials per variant.
+        #[arg(long, default_value_t = 20)]
+        trials: u64,
+        /// An option to vary, `KEY=V1,V2,…` (repeat for a product).
+        #[arg(long, value_name = "KEY=V1,V2")]
+        vary: Vec<String>,
+        /// Worker threads (default: every core).
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Write one JSON line per trial here.
+        #[arg(long)]
+        json: Option<PathBuf>,
+        /// The seed of the first trial.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// A cell description to run in, instead of the task's own.
+        #[arg(long)]
+        cell: Option<PathBuf>,
+    },
 }
 
 fn main() -> ExitCode {
@@ -78,6 +107,23 @@ fn main() -> ExitCode {
             json,
         } => run(&file, cell.as_deref(), seed, json.as_deref()),
         Command::Test { paths, runs, seed } => test(&paths, runs, seed),
+        Command::Campaign {
+            file,
+            trials,
+            vary,
+            jobs,
+            json,
+            seed,
+            cell,
+        } => campaign(&CampaignArgs {
+            file: &file,
+            trials,
+            vary: &vary,
+            jobs,
+            json: json.as_deref(),
+            seed,
+            cell: cell.as_deref(),
+        }),
     }
 }
 
@@ -270,6 +316,143 @@ fn test(paths: &[PathBuf], runs: u64, seed: u64) -> ExitCode {
     }
     println!("{passed} passed, {failed} failed");
     if failed == 0 {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    }
+}
+
+struct CampaignArgs<'a> {
+    file: &'a Path,
+    trials: u64,
+    vary: &'a [String],
+    jobs: Option<usize>,
+    json: Option<&'a Path>,
+    seed: u64,
+    cell: Option<&'a Path>,
+}
+
+fn campaign(args: &CampaignArgs<'_>) -> ExitCode {
+    let source = match std::fs::read_to_string(args.file) {
+        Ok(source) => source,
+        Err(error) => {
+            eprintln!("error: cannot read {}: {error}", args.file.display());
+            return ExitCode::from(2);
+        }
+    };
+    let mut vary = Vec::new();
+    for spec in args.vary {
+        let Some((key, values)) = spec.split_once('=') else {
+            eprintln!("error: `--vary {spec}`: expected KEY=V1,V2");
+            return ExitCode::from(2);
+        };
+        vary.push((
+            key.trim().to_string(),
+            values
+                .split(',')
+                .map(|v| v.trim().to_string())
+                .filter(|v| !v.is_empty())
+                .collect::<Vec<_>>(),
+        ));
+    }
+    let variants = match sigmatask::campaign::variants(&source, &vary) {
+        Ok(v) => v,
+        Err(message) => {
+            eprintln!("error: {message}");
+            return ExitCode::from(2);
+        }
+    };
+    let shown = args.file.display().to_string();
+    let mut prepared = Vec::new();
+    for variant in &variants {
+        let compiled = sigmatask::compile_in(&variant.source, Some(args.file), args.cell);
+        let mut diagnostics = compiled.diagnostics.clone();
+        if let Some(task) = &compiled.task {
+            diagnostics.extend(sigmatask::exec::preflight(task));
+        }
+        if diagnostics.iter().any(Diagnostic::is_error) {
+            println!("variant {}:", variant.name);
+            print!(
+                "{}",
+                diagnostic::render(&diagnostics, &shown, &variant.source, style(), WIDTH)
+            );
+            return ExitCode::from(2);
+        }
+        prepared.push((
+            variant.name.clone(),
+            Prepared {
+                source: variant.source.clone(),
+                compiled,
+            },
+        ));
+    }
+    let jobs: Vec<(usize, u64)> = (0..prepared.len())
+        .flat_map(|v| (0..args.trials.max(1)).map(move |i| (v, i)))
+        .collect();
+    let bar = indicatif::ProgressBar::new(jobs.len() as u64);
+    if !std::io::stderr().is_terminal() {
+        bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+    }
+    let work = || {
+        jobs.par_iter()
+            .map(|&(v, i)| {
+                let (name, task) = &prepared[v];
+                let outcome = run_once(task, args.seed + i)
+                    .map(|trace| sigmatask::campaign::TrialRecord::of(name, &trace));
+                bar.inc(1);
+                outcome
+            })
+            .collect::<Vec<_>>()
+    };
+    let results = match args.jobs {
+        Some(n) => match rayon::ThreadPoolBuilder::new()
+            .num_threads(n.max(1))
+            .build()
+        {
+            Ok(pool) => pool.install(work),
+            Err(error) => {
+                eprintln!("error: cannot start {n} workers: {error}");
+                return ExitCode::from(2);
+            }
+        },
+        None => work(),
+    };
+    bar.finish_and_clear();
+    let records: Vec<sigmatask::campaign::TrialRecord> = match results.into_iter().collect() {
+        Ok(records) => records,
+        Err(message) => {
+            eprintln!("error: {message}");
+            return ExitCode::from(2);
+        }
+    };
+    if let Some(path) = args.json {
+        let lines: String = records
+            .iter()
+            .filter_map(|r| serde_json::to_string(r).ok())
+            .map(|l| l + "\n")
+            .collect();
+        if let Err(error) = std::fs::write(path, lines) {
+            eprintln!("error: cannot write {}: {error}", path.display());
+            return ExitCode::from(2);
+        }
+    }
+    let summaries = sigmatask::campaign::summarize(&records);
+    println!(
+        "{shown}: {} trials per variant, seeds {}..{}",
+        args.trials.max(1),
+        args.seed,
+        args.seed + args.trials.max(1) - 1
+    );
+    print!("{}", sigmatask::campaign::table(&summaries));
+    for r in records.iter().filter(|r| !r.succeeded) {
+        println!(
+            "failed: {} seed {}: {}",
+            r.variant,
+            r.seed,
+            r.failure.as_deref().unwrap_or("?")
+        );
+    }
+    if records.iter().all(|r| r.succeeded) {
         ExitCode::SUCCESS
     } else {
         ExitCode::from(1)

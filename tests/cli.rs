@@ -90,3 +90,51 @@ fn cli_test_counts_expectations_and_ends_with_the_plain_line() {
     );
     assert!(stdout.contains("4/4 runs"));
 }
+
+#[test]
+fn campaign_runs_every_variant_on_the_same_seeds_and_writes_json_lines() {
+    let json =
+        std::env::temp_dir().join(format!("sigmatask-campaign-{}.jsonl", std::process::id()));
+    let json_arg = json.display().to_string();
+    let (code, stdout, stderr) = sigmatask(&[
+        "campaign",
+        "tests/data/exec/grasp.task",
+        "--trials",
+        "2",
+        "--vary",
+        "particles=500,1000",
+        "--jobs",
+        "2",
+        "--json",
+        &json_arg,
+    ]);
+    assert_eq!(code, 0, "{stdout}{stderr}");
+    assert!(
+        stdout.contains("particles=500") && stdout.contains("particles=1000"),
+        "{stdout}"
+    );
+    assert_eq!(stdout.matches("2/2").count(), 2, "{stdout}");
+    let lines = std::fs::read_to_string(&json).expect("written");
+    let records: Vec<serde_json::Value> = lines
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("a JSON line"))
+        .collect();
+    assert_eq!(records.len(), 4);
+    let seeds = |variant: &str| -> Vec<u64> {
+        records
+            .iter()
+            .filter(|r| r["variant"] == variant)
+            .filter_map(|r| r["seed"].as_u64())
+            .collect()
+    };
+    assert_eq!(seeds("particles=500"), seeds("particles=1000"));
+    let _ = std::fs::remove_file(json);
+    // An option no step takes is bad input.
+    let (code, _, stderr) = sigmatask(&[
+        "campaign",
+        "tests/data/exec/grasp.task",
+        "--vary",
+        "spiral=circular",
+    ]);
+    assert_eq!(code, 2, "{stderr}");
+}

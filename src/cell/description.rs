@@ -260,6 +260,24 @@ impl CameraDescription {
     }
 }
 
+/// The compliant search as this cell performs it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SearchDescription {
+    /// The effective capture width of a search path (the band around it in
+    /// which a hole is found), as a multiple of the radial clearance:
+    /// geometry alone gives 2, compliance lag and the detector's depth
+    /// threshold less. The default pattern spacing and the lower bound use
+    /// it. Default 1 (the clearance), safe anywhere.
+    pub capture_ratio: f64,
+}
+
+impl Default for SearchDescription {
+    fn default() -> Self {
+        SearchDescription { capture_ratio: 1.0 }
+    }
+}
+
 /// What a cell has.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -285,6 +303,9 @@ pub struct CellDescription {
     /// The cameras.
     #[serde(default, rename = "camera")]
     pub cameras: Vec<CameraDescription>,
+    /// How the cell's compliant search behaves.
+    #[serde(default)]
+    pub search: SearchDescription,
     /// Physics settings, for a simulated cell.
     #[serde(default)]
     pub sim: SimDescription,
@@ -376,6 +397,7 @@ impl CellDescription {
                 force_sensor: default_force_sensor(),
                 limits: default_limits(),
                 cameras: Vec::new(),
+                search: SearchDescription::default(),
                 sim: SimDescription::default(),
                 placements: Vec::new(),
             }

@@ -11,9 +11,9 @@
 //!    a non-Gaussian held belief is covered honestly.
 //! 3. **Region and pattern.** The minimum-area ellipse enclosing the
 //!    `coverage` mass of the samples (clarabel), the circular or elliptical
-//!    pattern of spacing `pitch` (default: the radial clearance, which
-//!    SIMULATION.md measured to be safe where twice it is marginal) inside
-//!    it, with its predicted expected time and the lower bound.
+//!    pattern of spacing `pitch` inside it (default: the cell's effective
+//!    capture width, `[search] capture_ratio` × the radial clearance), with
+//!    its predicted expected time and the lower bound.
 //! 4. **Motion.** Lift clear, move above, descend to contact (guarded),
 //!    follow the pattern pressing with `force` until the depth drops (the
 //!    hole is found) or the path or `timeout` runs out, then push to depth
@@ -207,6 +207,17 @@ pub(super) fn insert(ctx: &mut Context<'_>, insert: &Insert) -> Result<StepResul
         (heights.iter().map(|x| (x - h).powi(2)).sum::<f64>() / (n as f64 - 1.0)).sqrt()
     };
 
+    // For the trace only: where the held feature truly is, relative to the
+    // target's, at the planned contact pose (estimators never see it).
+    let truth = ctx.cell.truth().and_then(|t| {
+        let a = t.part_in_base(&moving.name)?;
+        let b = t.part_in_base(&target.name)?;
+        // The held part moves with the tool from where it is now.
+        let at_contact = contact_tool * tool.inverse() * a;
+        let q = b.inverse() * (at_contact * Point3::from(moving_point));
+        Some(Vector2::new(q.x - target_point.x, q.y - target_point.y))
+    });
+
     // 3. Region and pattern.
     let options = &insert.search;
     let k = options.coverage_sigma;
@@ -219,7 +230,8 @@ pub(super) fn insert(ctx: &mut Context<'_>, insert: &Insert) -> Result<StepResul
             Ellipse::sigma(mean, &cov, k)
         }
     };
-    let w = options.pitch.unwrap_or(clearance).max(1e-5);
+    let capture = ctx.description.search.capture_ratio * clearance;
+    let w = options.pitch.unwrap_or(capture).max(1e-5);
     let pattern = match options.spiral {
         Spiral::Circular => Pattern::circular(region, w),
         Spiral::Elliptical => Pattern::elliptical(region, &cov, w),
@@ -243,6 +255,12 @@ pub(super) fn insert(ctx: &mut Context<'_>, insert: &Insert) -> Result<StepResul
         "lower_bound_s": lower_bound_length(&cov, w) / speed,
         "contact_tool": PoseRecord::from(&contact_tool),
     });
+    if let Some(q) = truth {
+        let d = q - mean;
+        let nees = cov.try_inverse().map(|inv| (d.transpose() * inv * d)[0]);
+        details["true_offset_m"] = json!([q.x, q.y]);
+        details["true_offset_nees"] = json!(nees);
+    }
 
     // 4. Motion: lift clear, over, down to the start of the approach.
     let free = ctx
