@@ -89,16 +89,23 @@ pub fn set_option(source: &str, key: &str, value: &str) -> Result<String, String
         }
         changed += 1;
         let prefix = format!("{key}=");
-        let words: Vec<String> = code
-            .split_whitespace()
-            .map(|w| {
-                if w.starts_with(&prefix) {
-                    format!("{key}={value}")
-                } else {
-                    w.to_string()
+        let mut words: Vec<String> = Vec::new();
+        let mut skip_unit = false;
+        for w in code.split_whitespace() {
+            if skip_unit {
+                skip_unit = false;
+                // `pitch=0.5 mm`: the unit goes with the replaced value.
+                if w.chars().all(|c| c.is_alphabetic() || c == '/' || c == '%') {
+                    continue;
                 }
-            })
-            .collect();
+            }
+            if w.starts_with(&prefix) {
+                skip_unit = w[prefix.len()..].parse::<f64>().is_ok();
+                words.push(format!("{key}={value}"));
+            } else {
+                words.push(w.to_string());
+            }
+        }
         let mut statement = words.join(" ");
         if !code.split_whitespace().any(|w| w.starts_with(&prefix)) {
             statement.push_str(&format!(" {key}={value}"));
@@ -345,6 +352,11 @@ mod tests {
         assert_eq!(
             out,
             "task t\nlocate a via camera\n  insert pin a.h onto b.p spiral=elliptical   # go\nrelease a\n"
+        );
+        let with_unit = "task t\ninsert pin a.h onto b.p pitch=0.5 mm force=10 N\n";
+        assert_eq!(
+            set_option(with_unit, "pitch", "0.6 mm").expect("sets"),
+            "task t\ninsert pin a.h onto b.p pitch=0.6 mm force=10 N\n"
         );
         let appended = set_option(source, "samples", "50").expect("sets");
         assert!(appended.contains("locate a via camera samples=50\n"));

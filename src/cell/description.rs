@@ -267,14 +267,22 @@ pub struct SearchDescription {
     /// The effective capture width of a search path (the band around it in
     /// which a hole is found), as a multiple of the radial clearance:
     /// geometry alone gives 2, compliance lag and the detector's depth
-    /// threshold less. The default pattern spacing and the lower bound use
-    /// it. Default 1 (the clearance), safe anywhere.
+    /// threshold less. Predicted search times and the lower bound use it.
+    /// Default 1.
     pub capture_ratio: f64,
+    /// The default spacing of a pattern's arms, as a multiple of the radial
+    /// clearance (`pitch=` overrides it): below the capture width, so the
+    /// point midway between two arms is still caught reliably. Default 1
+    /// (SIMULATION.md: a spacing of twice the clearance is marginal).
+    pub spacing_ratio: f64,
 }
 
 impl Default for SearchDescription {
     fn default() -> Self {
-        SearchDescription { capture_ratio: 1.0 }
+        SearchDescription {
+            capture_ratio: 1.0,
+            spacing_ratio: 1.0,
+        }
     }
 }
 

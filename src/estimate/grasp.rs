@@ -557,6 +557,10 @@ pub struct GraspPosterior {
     pub ess: f64,
     /// Whether the particles were resampled (ESS below N/2).
     pub resampled: bool,
+    /// For each particle, the prior particle it descends from (the
+    /// identity when not resampled): whatever rides along with a particle
+    /// follows it through this.
+    pub ancestors: Vec<usize>,
     /// Posterior mass of each outcome: aligned, jammed, missed.
     pub outcome_mass: [f64; 3],
     /// `log p(width | prior)`.
@@ -649,17 +653,22 @@ pub fn update(
     let ess = weights.effective_sample_size();
     let moved_poses: Vec<Isometry3<f64>> = predicted.into_iter().map(|(p, _)| p).collect();
     let n = moved_poses.len();
-    let mut particles = Particles::from_log_weights(moved_poses, weights.log_values().to_vec())
-        .unwrap_or_else(|_| Particles::uniform(Vec::new()));
     let resampled = ess < n as f64 / 2.0;
-    if resampled {
+    let (particles, ancestors) = if resampled {
         let mut rng = StdRng::seed_from_u64(seed.wrapping_add(0x5EED));
-        particles.resample(n, &mut rng);
-    }
+        let picks = weights.systematic_indices(n, &mut rng);
+        let poses = picks.iter().map(|&i| moved_poses[i]).collect();
+        (Particles::uniform(poses), picks)
+    } else {
+        let particles = Particles::from_log_weights(moved_poses, weights.log_values().to_vec())
+            .unwrap_or_else(|_| Particles::uniform(Vec::new()));
+        (particles, (0..n).collect())
+    };
     GraspUpdate::Updated(GraspPosterior {
         particles,
         ess,
         resampled,
+        ancestors,
         outcome_mass,
         log_evidence,
     })

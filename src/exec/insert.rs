@@ -11,16 +11,17 @@
 //!    a non-Gaussian held belief is covered honestly.
 //! 3. **Region and pattern.** The minimum-area ellipse enclosing the
 //!    `coverage` mass of the samples (clarabel), the circular or elliptical
-//!    pattern of spacing `pitch` inside it (default: the cell's effective
-//!    capture width, `[search] capture_ratio` × the radial clearance), with
-//!    its predicted expected time and the lower bound.
+//!    pattern of spacing `pitch` inside it (default `[search] spacing_ratio`
+//!    × the radial clearance), with its predicted expected time and the
+//!    lower bound, both for the cell's effective capture width
+//!    (`[search] capture_ratio` × the clearance).
 //! 4. **Motion.** Lift clear, move above, descend to contact (guarded),
 //!    follow the pattern pressing with `force` until the depth drops (the
 //!    hole is found) or the path or `timeout` runs out, then push to depth
 //!    with the wrist re-centred where the hand is.
 
 use super::steps::StepResult;
-use super::store::Representation;
+use super::store::{CameraLink, PartBelief, Representation};
 use super::trace::{PoseRecord, StepOutcome};
 use super::{Context, ExecError};
 use crate::belief::PoseGaussian;
@@ -47,9 +48,11 @@ const TRAVEL_CLEARANCE: f64 = 0.02;
 /// Guarded approach: speed (m/s) and the force that means contact (N).
 const APPROACH_SPEED: f64 = 0.005;
 const CONTACT_FORCE: f64 = 2.0;
-/// The depth drop that means the hole is found (m): SIMULATION.md's
-/// detector (0.4 mm) at 0.5 mm clearance.
-const DEPTH_DROP: f64 = 0.4e-3;
+/// The depth drop that means the hole is found (m). SIMULATION.md's 0.4 mm
+/// also fires when the hole's rim settles on the pin's rounded edge (up to
+/// 0.5 mm measured, 0.56 mm off the axis at 0.5 mm clearance), and the push
+/// then jams; a hole found drops many millimetres within milliseconds.
+const DEPTH_DROP: f64 = 1.0e-3;
 /// A lateral catch: the force, as a share of the cell's limit, at which the
 /// press lifts off (how many times before giving up), and how far (m).
 const CATCH_FRACTION: f64 = 0.75;
@@ -72,17 +75,32 @@ fn feature_end(feature: &FeatureGeometry) -> (Vector3<f64>, f64) {
     }
 }
 
-/// `n` draws of a belief's poses.
+/// Draws of a camera's pose, with the camera's name.
+type CameraDraws = (String, Vec<Isometry3<f64>>);
+
+/// `n` draws of a belief's poses, with the camera pose each particle was
+/// drawn with when the belief keeps them.
 fn draws(
-    representation: &Representation,
+    belief: &PartBelief,
     n: usize,
     rng: &mut rand::rngs::StdRng,
-) -> Vec<Isometry3<f64>> {
-    match representation {
-        Representation::Gaussian(g) => g.sample(n, rng).poses().to_vec(),
+) -> (Vec<Isometry3<f64>>, Option<CameraDraws>) {
+    match &belief.representation {
+        Representation::Gaussian(g) => (g.sample(n, rng).poses().to_vec(), None),
         Representation::Particles(p) => {
             let picks = p.weights().systematic_indices(n, rng);
-            picks.iter().map(|&i| p.poses()[i]).collect()
+            let poses = picks.iter().map(|&i| p.poses()[i]).collect();
+            let cameras = match &belief.link {
+                Some(CameraLink::Drawn {
+                    camera,
+                    base_from_camera,
+                }) if base_from_camera.len() == p.len() => Some((
+                    camera.clone(),
+                    picks.iter().map(|&i| base_from_camera[i]).collect(),
+                )),
+                _ => None,
+            };
+            (poses, cameras)
         }
     }
 }
@@ -187,10 +205,39 @@ pub(super) fn insert(ctx: &mut Context<'_>, insert: &Insert) -> Result<StepResul
     .map_err(|e| ExecError::Description(format!("robot positioning uncertainty: {e}")))?;
     let n = OFFSET_SAMPLES;
     let tools = base_from_gripper.sample(n, &mut ctx.rng);
-    let targets = base_from_target.sample(n, &mut ctx.rng);
-    let parts = draws(&held.representation, n, &mut ctx.rng);
+    let (parts, cameras) = draws(&held, n, &mut ctx.rng);
+    // Parts the same camera located share its pose error: draw the target
+    // with the camera pose each held particle was drawn with.
+    let target_link = ctx.store.get(&target.name).and_then(|b| b.link.clone());
+    let targets: Vec<Isometry3<f64>> = match (&cameras, target_link) {
+        (
+            Some((held_camera, cameras)),
+            Some(CameraLink::Located {
+                camera,
+                camera_from_part,
+            }),
+        ) if *held_camera == camera => {
+            result.log.approximations.push(format!(
+                "{} and {}: drawn jointly through `{camera}`, whose pose error they share",
+                moving.name, target.name
+            ));
+            let seen = camera_from_part.sample(n, &mut ctx.rng);
+            cameras
+                .iter()
+                .zip(seen.poses())
+                .map(|(c, p)| c * p)
+                .collect()
+        }
+        _ => {
+            result.log.approximations.push(format!(
+                "{} and {}: their beliefs are taken as independent",
+                moving.name, target.name
+            ));
+            base_from_target.sample(n, &mut ctx.rng).poses().to_vec()
+        }
+    };
     let (mut offsets, mut heights) = (Vec::with_capacity(n), Vec::with_capacity(n));
-    for ((t, g), p) in tools.poses().iter().zip(targets.poses()).zip(&parts) {
+    for ((t, g), p) in tools.poses().iter().zip(&targets).zip(&parts) {
         let q = g.inverse() * (t * p * Point3::from(moving_point));
         let d = q.coords - target_point;
         offsets.push(Vector2::new(d.x, d.y));
@@ -230,13 +277,17 @@ pub(super) fn insert(ctx: &mut Context<'_>, insert: &Insert) -> Result<StepResul
             Ellipse::sigma(mean, &cov, k)
         }
     };
-    let capture = ctx.description.search.capture_ratio * clearance;
-    let w = options.pitch.unwrap_or(capture).max(1e-5);
+    let search = &ctx.description.search;
+    let capture = (search.capture_ratio * clearance).max(1e-5);
+    let w = options
+        .pitch
+        .unwrap_or(search.spacing_ratio * clearance)
+        .max(1e-5);
     let pattern = match options.spiral {
         Spiral::Circular => Pattern::circular(region, w),
         Spiral::Elliptical => Pattern::elliptical(region, &cov, w),
     };
-    let coverage = pattern.coverage(&cov);
+    let coverage = pattern.coverage_with_capture(&cov, capture);
     let speed = options.speed;
     let eigen = cov.symmetric_eigen();
     let (s1, s2) = (
@@ -252,7 +303,8 @@ pub(super) fn insert(ctx: &mut Context<'_>, insert: &Insert) -> Result<StepResul
         "region": { "centre_m": [region.centre.x, region.centre.y], "angle_rad": region.angle, "major_m": region.major, "minor_m": region.minor },
         "pattern": { "kind": pattern.kind, "length_m": coverage.length, "half_segment_m": pattern.half_segment, "largest_gap_m": coverage.largest_gap, "covered_mass": coverage.covered_mass },
         "predicted_expected_time_s": coverage.expected_length / speed,
-        "lower_bound_s": lower_bound_length(&cov, w) / speed,
+        "lower_bound_s": lower_bound_length(&cov, capture) / speed,
+        "capture_width_m": capture,
         "contact_tool": PoseRecord::from(&contact_tool),
     });
     if let Some(q) = truth {
@@ -400,7 +452,7 @@ pub(super) fn insert(ctx: &mut Context<'_>, insert: &Insert) -> Result<StepResul
         details["path_length_m"] = json!(path_length);
         details["catches"] = json!(catches);
         if !found {
-            let covered_mass = mass_near(&offsets, prefix, w / 2.0);
+            let covered_mass = mass_near(&offsets, prefix, capture / 2.0);
             details["covered_mass"] = json!(covered_mass);
             result.details = details;
             result.outcome = StepOutcome::HoleNotFound { covered_mass };
@@ -435,10 +487,18 @@ pub(super) fn insert(ctx: &mut Context<'_>, insert: &Insert) -> Result<StepResul
             return Ok(result.fault(error));
         }
     };
-    // How far the held feature went past the target's end, by the planned
-    // geometry: known to 3σ of the height offset.
-    let reached = (end.translation.vector - contact_tool.translation.vector).dot(&down);
-    let tolerance = DEPTH_TOLERANCE.max(3.0 * height_sigma);
+    // How far the held feature went past the target's end: measured from
+    // where the approach touched it (the part's face on the pin's end), or,
+    // when nothing was touched, by the planned geometry, known to 3σ of
+    // the height offset.
+    let (reference, tolerance) = match touched {
+        Some(contact) => (contact.translation.vector, DEPTH_TOLERANCE),
+        None => (
+            contact_tool.translation.vector,
+            DEPTH_TOLERANCE.max(3.0 * height_sigma),
+        ),
+    };
+    let reached = (end.translation.vector - reference).dot(&down);
     details["depth_m"] = json!(reached);
     details["depth_tolerance_m"] = json!(tolerance);
     if reached + tolerance < depth {

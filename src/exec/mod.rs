@@ -16,7 +16,7 @@ mod steps;
 pub mod store;
 pub mod trace;
 
-pub use store::{BeliefStore, Frame, PartBelief, Representation, StepLog};
+pub use store::{BeliefStore, CameraLink, Frame, PartBelief, Representation, StepLog};
 pub use trace::{ExpectationRecord, PartRecord, RunOutcome, StepOutcome, StepRecord, Trace};
 
 use crate::belief::{FitConfig, PoseGaussian};

@@ -3,7 +3,7 @@
 //! writes the beliefs it produces, and returns the step's outcome; a cell
 //! fault ends the step at once.
 
-use super::store::{Frame, PartBelief, Representation, StepLog};
+use super::store::{CameraLink, Frame, PartBelief, Representation, StepLog};
 use super::trace::StepOutcome;
 use super::{Context, ExecError};
 use crate::belief::{Particles, PoseGaussian};
@@ -112,6 +112,10 @@ pub(super) fn locate(
         PartBelief {
             frame: Frame::Base,
             representation: Representation::Gaussian(base_from_part),
+            link: Some(CameraLink::Located {
+                camera: camera.to_string(),
+                camera_from_part,
+            }),
         },
     );
     Ok(result)
@@ -154,6 +158,12 @@ pub(super) fn release(ctx: &mut Context<'_>, part: usize) -> Result<StepResult, 
             "release of {name}, which has no belief"
         )));
     };
+    // Particles keep their camera draws (each maps one to one); a
+    // Gaussian through the tool no longer factors through the camera.
+    let link = match (&held.representation, held.link) {
+        (Representation::Particles(_), Some(link @ CameraLink::Drawn { .. })) => Some(link),
+        _ => None,
+    };
     let in_base = match held.representation {
         Representation::Gaussian(gripper_from_part) => {
             result.log.approximations.push(format!(
@@ -184,6 +194,7 @@ pub(super) fn release(ctx: &mut Context<'_>, part: usize) -> Result<StepResult, 
         PartBelief {
             frame: Frame::Base,
             representation: in_base,
+            link,
         },
     );
     result.details = json!({ "tool": crate::exec::trace::PoseRecord::from(&tool), "retreat_m": ctx.config.retreat_m });
@@ -289,11 +300,49 @@ pub(super) fn grasp(
         Matrix3::identity() * robot.position_sigma_m.powi(2),
     )
     .map_err(|e| ExecError::Description(format!("robot positioning uncertainty: {e}")))?;
-    let Some((_, in_base)) =
-        ctx.store
-            .as_particles(&name, particles, &mut ctx.rng, &mut result.log)
-    else {
-        return Err(ExecError::Internal(format!("{name} lost its belief")));
+    // A located belief is sampled through its camera: each particle with
+    // its own draw of the camera's pose, kept, so that later steps can draw
+    // other parts this camera located with the same camera error.
+    let located_by = ctx
+        .store
+        .get(&name)
+        .and_then(|b| match (&b.representation, &b.link) {
+            (
+                Representation::Gaussian(_),
+                Some(CameraLink::Located {
+                    camera,
+                    camera_from_part,
+                }),
+            ) => Some((camera.clone(), camera_from_part.clone())),
+            _ => None,
+        });
+    let (in_base, camera_draws) = match located_by {
+        Some((camera, camera_from_part)) => {
+            let base_from_camera = ctx.camera_pose(&camera)?;
+            let cameras = base_from_camera
+                .sample(particles, &mut ctx.rng)
+                .poses()
+                .to_vec();
+            let seen = camera_from_part.sample(particles, &mut ctx.rng);
+            let poses = cameras
+                .iter()
+                .zip(seen.poses())
+                .map(|(c, p)| c * p)
+                .collect();
+            result.log.conversions.push(format!(
+                "{name}: Gaussian -> {particles} particles, drawn through `{camera}` (its pose error kept per particle)"
+            ));
+            (Particles::uniform(poses), Some((camera, cameras)))
+        }
+        None => {
+            let Some((_, in_base)) =
+                ctx.store
+                    .as_particles(&name, particles, &mut ctx.rng, &mut result.log)
+            else {
+                return Err(ExecError::Internal(format!("{name} lost its belief")));
+            };
+            (in_base, None)
+        }
     };
     let tools = base_from_gripper.sample(in_base.len(), &mut ctx.rng);
     let relative: Vec<Isometry3<f64>> = in_base
@@ -344,11 +393,16 @@ pub(super) fn grasp(
                 "outcome_mass": { "aligned": aligned, "jammed": jammed, "missed": missed },
                 "log_evidence": posterior.log_evidence,
             });
+            let link = camera_draws.map(|(camera, cameras)| CameraLink::Drawn {
+                camera,
+                base_from_camera: posterior.ancestors.iter().map(|&i| cameras[i]).collect(),
+            });
             ctx.store.set(
                 &name,
                 PartBelief {
                     frame: Frame::Gripper,
                     representation: Representation::Particles(posterior.particles),
+                    link,
                 },
             );
         }
@@ -404,13 +458,7 @@ mod tests {
         let description = CellDescription::builtin();
         let config = ExecConfig::default();
         let mut store = BeliefStore::new();
-        store.set(
-            "obj2",
-            PartBelief {
-                frame: Frame::Gripper,
-                representation: held,
-            },
-        );
+        store.set("obj2", PartBelief::new(Frame::Gripper, held));
         let mut ctx = Context {
             description: &description,
             config: &config,
@@ -477,6 +525,7 @@ mod tests {
         let Some(PartBelief {
             frame: Frame::Base,
             representation: Representation::Particles(p),
+            ..
         }) = belief
         else {
             panic!("particles in the base expected");
@@ -528,10 +577,7 @@ mod tests {
         let mut store = BeliefStore::new();
         store.set(
             "obj2",
-            PartBelief {
-                frame: Frame::Base,
-                representation: Representation::Gaussian(located()),
-            },
+            PartBelief::new(Frame::Base, Representation::Gaussian(located())),
         );
         let mut ctx = Context {
             description: &description,
@@ -572,6 +618,7 @@ mod tests {
         let Some(PartBelief {
             frame: Frame::Gripper,
             representation: Representation::Particles(p),
+            ..
         }) = belief
         else {
             panic!("particles in the gripper expected");

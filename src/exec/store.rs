@@ -26,6 +26,29 @@ pub enum Representation {
     Particles(Particles),
 }
 
+/// How a belief shares a camera's pose error with the other beliefs that
+/// camera produced: the hand-eye error is one error, common to every part
+/// the camera located, so the parts' *relative* pose is known better than
+/// either's pose in the base.
+#[derive(Debug, Clone, PartialEq)]
+pub enum CameraLink {
+    /// A located Gaussian: `base_from_part = base_from_camera ∘ camera_from_part`.
+    Located {
+        /// The camera.
+        camera: String,
+        /// The camera's own estimate.
+        camera_from_part: PoseGaussian,
+    },
+    /// Particles drawn jointly with the camera's pose: particle `i` was
+    /// drawn with the camera at `base_from_camera[i]`.
+    Drawn {
+        /// The camera.
+        camera: String,
+        /// The camera pose of each particle.
+        base_from_camera: Vec<nalgebra::Isometry3<f64>>,
+    },
+}
+
 /// One part's belief.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PartBelief {
@@ -33,9 +56,20 @@ pub struct PartBelief {
     pub frame: Frame,
     /// How it is held.
     pub representation: Representation,
+    /// The camera whose pose error it shares, if any.
+    pub link: Option<CameraLink>,
 }
 
 impl PartBelief {
+    /// A belief that shares no error with another.
+    pub fn new(frame: Frame, representation: Representation) -> PartBelief {
+        PartBelief {
+            frame,
+            representation,
+            link: None,
+        }
+    }
+
     /// The representation's name for traces.
     pub fn kind(&self) -> &'static str {
         match self.representation {
@@ -90,6 +124,8 @@ impl BeliefStore {
                 note_fit(part, &report, log);
                 let gaussian = report.single.clone();
                 belief.representation = Representation::Gaussian(gaussian.clone());
+                // Per-particle camera draws mean nothing for the fit.
+                belief.link = None;
                 Some((belief.frame, gaussian))
             }
         }
@@ -111,6 +147,7 @@ impl BeliefStore {
                 log.conversions
                     .push(format!("{part}: Gaussian -> {n} particles"));
                 belief.representation = Representation::Particles(particles.clone());
+                belief.link = None;
                 Some((belief.frame, particles))
             }
         }
@@ -170,10 +207,7 @@ mod tests {
         let mut store = BeliefStore::new();
         store.set(
             "obj",
-            PartBelief {
-                frame: Frame::Base,
-                representation: Representation::Gaussian(gaussian),
-            },
+            PartBelief::new(Frame::Base, Representation::Gaussian(gaussian)),
         );
         let mut log = StepLog::default();
         let mut rng = StdRng::seed_from_u64(4);

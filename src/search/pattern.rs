@@ -272,7 +272,7 @@ impl Pattern {
         // the same and costs a quarter.
         let cost = |h: f64| {
             Pattern::stadium(region, h, w)
-                .coverage_on(cov, w / 4.0)
+                .coverage_on(cov, w / 4.0, w)
                 .expected_length
         };
         let (mut lo, mut hi) = (0.0, region.major);
@@ -303,8 +303,8 @@ impl Pattern {
             kind: PatternKind::Elliptical,
             ..Pattern::circular(region, w)
         };
-        if spiral.coverage_on(cov, w / 4.0).expected_length
-            < stadium.coverage_on(cov, w / 4.0).expected_length
+        if spiral.coverage_on(cov, w / 4.0, w).expected_length
+            < stadium.coverage_on(cov, w / 4.0, w).expected_length
         {
             spiral
         } else {
@@ -325,12 +325,29 @@ impl Pattern {
     /// grid of `w/8` over the region: each grid point's first-hit arc length
     /// (the first path point within `w/2`), weighted by the density.
     pub fn coverage(&self, cov: &Matrix2<f64>) -> Coverage {
-        self.coverage_on(cov, self.spacing / 8.0)
+        self.coverage_on(cov, self.spacing / 8.0, self.spacing)
     }
 
-    /// [`coverage`](Self::coverage) on a grid of the given cell size.
-    fn coverage_on(&self, cov: &Matrix2<f64>, cell: f64) -> Coverage {
-        let w = self.spacing;
+    /// [`coverage`](Self::coverage) for a search that finds the hole within
+    /// `capture / 2` of the path, whatever the pattern's spacing (a cell
+    /// whose compliance pulls the hole in from farther than half the
+    /// spacing).
+    ///
+    /// ```
+    /// use nalgebra::{Matrix2, Vector2};
+    /// use sigmatask::search::{Ellipse, Pattern};
+    /// let cov = Matrix2::identity() * 1e-6;
+    /// let spiral = Pattern::circular(Ellipse::sigma(Vector2::zeros(), &cov, 3.0), 5e-4);
+    /// let wide = spiral.coverage_with_capture(&cov, 8e-4).expected_length;
+    /// assert!(wide < spiral.coverage(&cov).expected_length);
+    /// ```
+    pub fn coverage_with_capture(&self, cov: &Matrix2<f64>, capture: f64) -> Coverage {
+        self.coverage_on(cov, self.spacing.min(capture) / 8.0, capture)
+    }
+
+    /// [`coverage`](Self::coverage) on a grid of the given cell size, with
+    /// the hole found within `w / 2` of the path.
+    fn coverage_on(&self, cov: &Matrix2<f64>, cell: f64, w: f64) -> Coverage {
         let region = &self.region;
         let (nx, ny) = (
             (2.0 * region.major / cell).ceil() as usize + 1,
