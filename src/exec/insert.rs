@@ -268,6 +268,7 @@ pub(super) fn insert(ctx: &mut Context<'_>, insert: &Insert) -> Result<StepResul
     // 3. Region and pattern.
     let options = &insert.search;
     let k = options.coverage_sigma;
+    let mut details_clip: Option<f64> = None;
     let region = match coverage_region(&offsets, k) {
         Ok(region) => region,
         Err(error) => {
@@ -276,6 +277,50 @@ pub(super) fn insert(ctx: &mut Context<'_>, insert: &Insert) -> Result<StepResul
             ));
             Ellipse::sigma(mean, &cov, k)
         }
+    };
+    // Where a drop means the hole: the held part's face must still carry
+    // the other feature's end under every hypothesis the pattern tries, or
+    // the end slips off the face's edge and the drop is a false find. With
+    // the edge `d` from the moving feature and the end's radius `r`, a
+    // region within (d + r)/2 of its centre keeps any two hypotheses less
+    // than d + r apart.
+    let moving_half = moving.size.xy() / 2.0;
+    let (edge_x, edge_y) = (
+        moving_half.x - moving_feature.position.x.abs(),
+        moving_half.y - moving_feature.position.y.abs(),
+    );
+    let end_radius = target_feature.radius.min(moving_feature.radius);
+    let relative_yaw = {
+        let r = (target_mean.rotation.inverse() * held_mean.rotation).to_rotation_matrix();
+        r[(1, 0)].atan2(r[(0, 0)])
+    };
+    let (admissible_x, admissible_y) = ((edge_x + end_radius) / 2.0, (edge_y + end_radius) / 2.0);
+    let along = |angle: f64| {
+        // The region's half-extent along a direction at `angle`.
+        let a = region.angle - angle;
+        (region.major.powi(2) * a.cos().powi(2) + region.minor.powi(2) * a.sin().powi(2)).sqrt()
+    };
+    let scale = (admissible_x / along(relative_yaw))
+        .min(admissible_y / along(relative_yaw + std::f64::consts::FRAC_PI_2))
+        .min(1.0);
+    let region = if scale < 1.0 {
+        let clipped = Ellipse {
+            major: region.major * scale,
+            minor: region.minor * scale,
+            ..region
+        };
+        result.log.approximations.push(format!(
+            "the search region is cut to {:.1} × {:.1} mm, where {}'s face still carries {}'s end: {:.1}σ of the belief is searched, not {k}σ",
+            2.0 * clipped.major * 1e3,
+            2.0 * clipped.minor * 1e3,
+            moving.name,
+            target.name,
+            k * scale
+        ));
+        details_clip = Some(scale);
+        clipped
+    } else {
+        region
     };
     let search = &ctx.description.search;
     let capture = (search.capture_ratio * clearance).max(1e-5);
@@ -305,6 +350,7 @@ pub(super) fn insert(ctx: &mut Context<'_>, insert: &Insert) -> Result<StepResul
         "predicted_expected_time_s": coverage.expected_length / speed,
         "lower_bound_s": lower_bound_length(&cov, capture) / speed,
         "capture_width_m": capture,
+        "region_scale": details_clip.unwrap_or(1.0),
         "contact_tool": PoseRecord::from(&contact_tool),
     });
     if let Some(q) = truth {
