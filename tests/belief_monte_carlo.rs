@@ -412,3 +412,56 @@ fn multimodality_is_detected_and_spread_is_reported() {
     assert!(report.is_multimodal());
     let _ = UnitQuaternion::<f64>::identity();
 }
+
+#[test]
+fn correlated_compose_within_2_percent_where_the_decoupled_one_is_far_off() {
+    // A calibrated camera 1 m from the part: its rotation and position
+    // errors compensate at the workspace (cross-correlation −0.9).
+    let mut cov = Matrix6::zeros();
+    let (sr, st) = (1e-3, 1e-3);
+    for i in 0..3 {
+        cov[(i, i)] = sr * sr;
+        cov[(i + 3, i + 3)] = st * st;
+    }
+    // δt_x ≈ −δR_y · 1 m and δt_y ≈ +δR_x · 1 m: the part at +z sees little.
+    cov[(1, 3)] = -0.9 * sr * st;
+    cov[(3, 1)] = -0.9 * sr * st;
+    cov[(0, 4)] = 0.9 * sr * st;
+    cov[(4, 0)] = 0.9 * sr * st;
+    let camera =
+        sigmatask::belief::CorrelatedPose::new(pose([0.7, 0.0, 0.7], [0.0, -2.3, 0.0]), cov)
+            .expect("valid");
+    let part = PoseGaussian::new(
+        pose([0.0, 0.0, 1.0], [0.1, 0.0, 0.2]),
+        covariance([0.005, 0.005, 0.003], Vector3::zeros()),
+        covariance([0.4e-3, 0.4e-3, 1.6e-3], Vector3::zeros()),
+    )
+    .expect("valid");
+    let mut r = rng(77);
+    let cameras = camera.sample(SAMPLES, &mut r);
+    let parts = part.sample(SAMPLES, &mut r);
+    let poses: Vec<Isometry3<f64>> = cameras
+        .iter()
+        .zip(parts.poses())
+        .map(|(c, p)| c * p)
+        .collect();
+    let predicted = camera.compose(&part);
+    let (rot, trans) = empirical(&poses, predicted.mean());
+    let (e_rot, e_trans) = (
+        relative_frobenius(&rot, predicted.cov_rot()),
+        relative_frobenius(&trans, predicted.cov_trans()),
+    );
+    let decoupled = camera.marginal().compose(&part);
+    let e_decoupled = relative_frobenius(&trans, decoupled.cov_trans());
+    println!(
+        "correlated compose: rotation {:.2} %, translation {:.2} %; decoupled translation {:.1} %",
+        e_rot * 100.0,
+        e_trans * 100.0,
+        e_decoupled * 100.0
+    );
+    assert!(e_rot < 0.02 && e_trans < 0.02);
+    assert!(
+        e_decoupled > 0.2,
+        "the decoupled compose should be visibly off"
+    );
+}

@@ -17,6 +17,7 @@
 //! - Conversions: [`PoseGaussian::sample`], [`Particles::fit`] (Karcher
 //!   mean, covariance, multimodality by EM + BIC).
 
+mod correlated;
 pub mod covariance;
 mod fit;
 mod particles;
@@ -25,6 +26,7 @@ mod pose;
 mod se3;
 pub mod so3;
 
+pub use correlated::CorrelatedPose;
 pub use fit::{FitConfig, FitDiagnostics, FitReport, Fitted, MixtureComponent};
 pub use particles::{LogWeights, Particles, Update};
 pub use planar::{PlanarGaussian, PlanarParticles};

@@ -245,6 +245,32 @@ impl Default for SimDescription {
 }
 
 impl CameraDescription {
+    /// The covariances of the camera's own pose estimates (rotation,
+    /// translation; camera frame): from `noise`, or 5 mrad and 1 mm when
+    /// the file gives none.
+    ///
+    /// ```
+    /// let camera = &sigmatask::cell::CellDescription::builtin().cameras[0];
+    /// let (_, trans) = camera.estimate_noise();
+    /// assert!((trans[(2, 2)].sqrt() - 0.0016).abs() < 1e-12); // depth
+    /// ```
+    pub fn estimate_noise(&self) -> (Matrix3<f64>, Matrix3<f64>) {
+        match &self.noise {
+            Some(noise) => (
+                Matrix3::from_diagonal(&Vector3::from(noise.rotation_sigma_rad).map(|s| s * s)),
+                Matrix3::from_diagonal(&Vector3::new(
+                    noise.lateral_sigma_m.powi(2),
+                    noise.lateral_sigma_m.powi(2),
+                    noise.depth_sigma_m.powi(2),
+                )),
+            ),
+            None => (
+                Matrix3::identity() * 0.005f64.powi(2),
+                Matrix3::identity() * 0.001f64.powi(2),
+            ),
+        }
+    }
+
     /// The covariances of the camera pose (rotation, translation).
     pub fn covariances(&self) -> (Matrix3<f64>, Matrix3<f64>) {
         let full = |m: &[[f64; 3]; 3]| Matrix3::from_fn(|i, j| m[i][j]);

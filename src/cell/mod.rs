@@ -411,6 +411,10 @@ pub trait GroundTruth {
     fn part_in_base(&self, part: &str) -> Option<Isometry3<f64>>;
     /// The true pose of a held part in the gripper frame.
     fn part_in_gripper(&self, part: &str) -> Option<Isometry3<f64>>;
+    /// The true pose of a camera in the base frame.
+    fn camera_in_base(&self, _camera: &str) -> Option<Isometry3<f64>> {
+        None
+    }
 }
 
 /// The hardware abstraction. Methods speak measurements and poses; see the

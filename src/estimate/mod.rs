@@ -4,5 +4,7 @@
 //!
 //! - [`grasp`]: the quasi-static squeeze of a box between two parallel jaws
 //!   and the particle filter weighted by the measured finger width.
+//! - [`handeye`]: `A X = X B` for a fixed camera, with the covariance of `X`.
 
 pub mod grasp;
+pub mod handeye;

@@ -19,7 +19,7 @@ pub mod trace;
 pub use store::{BeliefStore, CameraLink, Frame, PartBelief, Representation, StepLog};
 pub use trace::{ExpectationRecord, PartRecord, RunOutcome, StepOutcome, StepRecord, Trace};
 
-use crate::belief::{FitConfig, PoseGaussian};
+use crate::belief::{CorrelatedPose, FitConfig, PoseGaussian};
 use crate::cell::{Cell, CellDescription, FeatureGeometry, FeatureShape, PartGeometry};
 use crate::check::{FeatureKind, StepKind, Task};
 use crate::diagnostic::Diagnostic;
@@ -66,10 +66,10 @@ pub enum ExecError {
 /// The steps this build can run, and why the others cannot.
 pub fn unavailable_reason(kind: &StepKind) -> Option<&'static str> {
     match kind {
-        StepKind::Locate { .. } | StepKind::Release { .. } | StepKind::Grasp { .. } => None,
-        StepKind::Calibrate { .. } => {
-            Some("hand-eye calibration (AX = XB with the covariance of X)")
-        }
+        StepKind::Locate { .. }
+        | StepKind::Release { .. }
+        | StepKind::Grasp { .. }
+        | StepKind::Calibrate { .. } => None,
         StepKind::Touch { .. } => Some("touch localization (Scaling Series)"),
         StepKind::Insert(insert) if insert.pairs.len() > 1 => {
             Some("the second pin's rotation search (pins=2)")
@@ -131,6 +131,9 @@ pub(crate) struct Context<'a> {
     cell: &'a mut dyn Cell,
     /// Wall time spent inside cell calls during the current step.
     cell_wall: f64,
+    /// Camera poses calibrated during the run, which replace the
+    /// description's.
+    pub calibrated: std::collections::BTreeMap<String, CorrelatedPose>,
 }
 
 impl Context<'_> {
@@ -142,8 +145,12 @@ impl Context<'_> {
         result
     }
 
-    /// The camera's pose in the base, as the description gives it.
+    /// The camera's pose in the base: as calibrated during this run, or as
+    /// the description gives it.
     pub fn camera_pose(&self, camera: &str) -> Result<PoseGaussian, ExecError> {
+        if let Some(calibrated) = self.calibrated.get(camera) {
+            return Ok(calibrated.marginal());
+        }
         let description = self
             .description
             .camera(camera)
@@ -156,6 +163,17 @@ impl Context<'_> {
         let (cov_rot, cov_trans) = description.covariances();
         PoseGaussian::new(pose.isometry(), cov_rot, cov_trans)
             .map_err(|e| ExecError::Description(format!("camera `{camera}`: {e}")))
+    }
+}
+
+impl Context<'_> {
+    /// The camera's pose in the base with the cross-covariance a
+    /// calibration left (none for the description's own pose).
+    pub fn camera_full(&self, camera: &str) -> Result<CorrelatedPose, ExecError> {
+        if let Some(calibrated) = self.calibrated.get(camera) {
+            return Ok(calibrated.clone());
+        }
+        Ok(CorrelatedPose::from_decoupled(&self.camera_pose(camera)?))
     }
 }
 
@@ -193,6 +211,7 @@ pub fn run(
         rng: StdRng::seed_from_u64(config.seed),
         cell,
         cell_wall: 0.0,
+        calibrated: Default::default(),
     };
     let mut failed = false;
     if let Err(error) = prepared {
@@ -246,10 +265,7 @@ pub fn run(
                 unavailable_reason(&step.kind).unwrap_or("this step"),
             ),
             StepKind::Insert(insert) => insert::insert(&mut ctx, insert)?,
-            StepKind::Calibrate { .. } => steps::not_available(
-                Vec::new(),
-                unavailable_reason(&step.kind).unwrap_or("this step"),
-            ),
+            StepKind::Calibrate { camera, pairs } => steps::calibrate(&mut ctx, camera, *pairs)?,
         };
         let truth = ctx.cell.truth();
         let parts = ctx

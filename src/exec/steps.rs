@@ -9,6 +9,7 @@ use super::{Context, ExecError};
 use crate::belief::{Particles, PoseGaussian};
 use crate::cell::{CellError, GripOutcome, Observation};
 use crate::estimate::grasp::{self as grasp_filter, GraspUpdate, SqueezeModel};
+use crate::estimate::handeye::{self, HandEyeNoise, Station as HandEyeStation};
 use nalgebra::{Isometry3, Matrix3, Translation3, UnitQuaternion, Vector3};
 use rand::RngExt;
 use serde_json::json;
@@ -51,6 +52,7 @@ pub(super) fn locate(
     let name = geometry.name.clone();
     let mut result = StepResult::new(vec![name.clone()]);
     let base_from_camera = ctx.camera_pose(camera)?;
+    let full = ctx.camera_full(camera)?;
     let hint = ctx.store.get(&name).and_then(|b| match &b.representation {
         Representation::Gaussian(g) if b.frame == Frame::Base => Some(*g.mean()),
         _ => None,
@@ -80,7 +82,7 @@ pub(super) fn locate(
             return Ok(result);
         }
     };
-    let base_from_part = base_from_camera.compose(&camera_from_part);
+    let base_from_part = full.compose(&camera_from_part);
     let dropped = base_from_camera.dropped_cross_covariance(&camera_from_part);
     result.log.approximations.push(format!(
         "{name}: first-order propagation through the camera pose; dropped rotation–translation correlation up to {:.2}",
@@ -96,7 +98,7 @@ pub(super) fn locate(
     }
     // What each source contributes, as σ in the part's frame.
     let only_camera = PoseGaussian::exact(*base_from_camera.mean()).compose(&camera_from_part);
-    let only_hand_eye = base_from_camera.compose(&PoseGaussian::exact(*camera_from_part.mean()));
+    let only_hand_eye = full.compose(&PoseGaussian::exact(*camera_from_part.mean()));
     let sigmas = |g: &PoseGaussian| {
         let s = g.in_part_frame().sigmas();
         json!({ "trans_m": [s.trans.x, s.trans.y, s.trans.z], "rot_rad": [s.rot.x, s.rot.y, s.rot.z] })
@@ -198,6 +200,73 @@ pub(super) fn release(ctx: &mut Context<'_>, part: usize) -> Result<StepResult, 
         },
     );
     result.details = json!({ "tool": crate::exec::trace::PoseRecord::from(&tool), "retreat_m": ctx.config.retreat_m });
+    Ok(result)
+}
+
+/// `calibrate CAMERA handeye pairs=N`: the cell moves the pattern through
+/// `2N` stations; `A X = X B` on the disjoint pairs gives the camera's pose
+/// with its covariance, which every later `locate` through this camera uses.
+pub(super) fn calibrate(
+    ctx: &mut Context<'_>,
+    camera: &str,
+    pairs: usize,
+) -> Result<StepResult, ExecError> {
+    let mut result = StepResult::new(Vec::new());
+    let description = ctx
+        .description
+        .camera(camera)
+        .ok_or_else(|| ExecError::Description(format!("no camera `{camera}`")))?
+        .clone();
+    let stations = match ctx.cell(|c| c.calibration_stations(camera, 2 * pairs)) {
+        Ok(s) => s,
+        Err(error) => return Ok(result.fault(error)),
+    };
+    let robot = &ctx.description.robot;
+    let (camera_rot, camera_trans) = description.estimate_noise();
+    let noise = HandEyeNoise {
+        robot_rot: Matrix3::identity() * robot.orientation_sigma_rad.powi(2),
+        robot_trans: Matrix3::identity() * robot.position_sigma_m.powi(2),
+        camera_rot,
+        camera_trans,
+    };
+    let stations: Vec<HandEyeStation> = stations
+        .iter()
+        .map(|s| HandEyeStation {
+            base_from_gripper: s.base_from_gripper,
+            camera_from_pattern: s.camera_from_pattern,
+        })
+        .collect();
+    let solved = match handeye::calibrate(&stations, &noise) {
+        Ok(solved) => solved,
+        Err(error) => {
+            result.outcome = StepOutcome::MeasurementInconsistent {
+                detail: format!("calibration of `{camera}`: {error}"),
+            };
+            return Ok(result);
+        }
+    };
+    let pose = solved.base_from_camera.clone();
+    let s = pose.sigmas();
+    let mut details = json!({
+        "camera": camera,
+        "pairs": solved.pairs,
+        "iterations": solved.iterations,
+        "normalized_cost": solved.normalized_cost,
+        "base_from_camera": crate::exec::trace::PoseRecord::from(pose.mean()),
+        "sigma_rot_rad": [s.rot.x, s.rot.y, s.rot.z],
+        "sigma_trans_m": [s.trans.x, s.trans.y, s.trans.z],
+    });
+    if let Some(truth) = ctx.cell.truth().and_then(|t| t.camera_in_base(camera)) {
+        let (nees, dof) = pose.nees(&truth);
+        details["nees"] = json!(nees);
+        details["nees_dof"] = json!(dof);
+    }
+    result.details = details;
+    result.log.approximations.push(format!(
+        "`{camera}`: the calibration's rotation–translation cross-covariance is dropped (decoupled Gaussian)"
+    ));
+    ctx.calibrated
+        .insert(camera.to_string(), solved.full.clone());
     Ok(result)
 }
 
@@ -318,11 +387,7 @@ pub(super) fn grasp(
         });
     let (in_base, camera_draws) = match located_by {
         Some((camera, camera_from_part)) => {
-            let base_from_camera = ctx.camera_pose(&camera)?;
-            let cameras = base_from_camera
-                .sample(particles, &mut ctx.rng)
-                .poses()
-                .to_vec();
+            let cameras = ctx.camera_full(&camera)?.sample(particles, &mut ctx.rng);
             let seen = camera_from_part.sample(particles, &mut ctx.rng);
             let poses = cameras
                 .iter()
@@ -467,6 +532,7 @@ mod tests {
             rng: rand::rngs::StdRng::seed_from_u64(1),
             cell,
             cell_wall: 0.0,
+            calibrated: Default::default(),
         };
         body(&mut ctx)
     }
@@ -587,6 +653,7 @@ mod tests {
             rng: rand::rngs::StdRng::seed_from_u64(5),
             cell,
             cell_wall: 0.0,
+            calibrated: Default::default(),
         };
         let result = grasp(&mut ctx, 0, 2000, 30.0, 0.5e-3).expect("runs");
         (result, ctx.store.get("obj2").cloned())

@@ -94,20 +94,7 @@ fn perturbed(
 
 /// The noise covariances of a camera's pose estimates (camera frame).
 fn camera_noise(camera: &CameraDescription) -> (Matrix3<f64>, Matrix3<f64>) {
-    match &camera.noise {
-        Some(noise) => (
-            Matrix3::from_diagonal(&Vector3::from(noise.rotation_sigma_rad).map(|s| s * s)),
-            Matrix3::from_diagonal(&Vector3::new(
-                noise.lateral_sigma_m.powi(2),
-                noise.lateral_sigma_m.powi(2),
-                noise.depth_sigma_m.powi(2),
-            )),
-        ),
-        None => (
-            Matrix3::identity() * 0.005f64.powi(2),
-            Matrix3::identity() * 0.001f64.powi(2),
-        ),
-    }
+    camera.estimate_noise()
 }
 
 impl SimCell {
@@ -241,6 +228,10 @@ impl SimCell {
 impl GroundTruth for SimCell {
     fn part_in_base(&self, part: &str) -> Option<Isometry3<f64>> {
         self.world.as_ref()?.part_pose(part)
+    }
+
+    fn camera_in_base(&self, camera: &str) -> Option<Isometry3<f64>> {
+        self.cameras.get(camera).copied()
     }
 
     fn part_in_gripper(&self, part: &str) -> Option<Isometry3<f64>> {
