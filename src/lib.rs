@@ -39,6 +39,7 @@
 #![warn(missing_docs)]
 
 pub mod belief;
+pub mod calibration;
 pub mod campaign;
 pub mod cell;
 pub mod check;

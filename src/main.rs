@@ -65,6 +65,20 @@ enum Command {
         #[arg(long, default_value_t = 0)]
         seed: u64,
     },
+    /// Hand-eye calibration of a fixed camera from robot/pattern station
+    /// pairs (JSON; format in the `calibration` module's documentation):
+    /// prints the camera's pose with its covariances as the lines of a cell
+    /// description's `[[camera]]` table.
+    ///
+    /// Exit status: 0 on success, 2 on a file that cannot be read or data
+    /// that cannot determine the pose.
+    Calibrate {
+        /// The pairs file.
+        pairs: PathBuf,
+        /// Also write the result as JSON here.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Run a task over many seeded trials, per variant of its options, and
     /// print success, search time, its prediction and the lower bound.
     ///
@@ -107,6 +121,7 @@ fn main() -> ExitCode {
             json,
         } => run(&file, cell.as_deref(), seed, json.as_deref()),
         Command::Test { paths, runs, seed } => test(&paths, runs, seed),
+        Command::Calibrate { pairs, out } => calibrate(&pairs, out.as_deref()),
         Command::Campaign {
             file,
             trials,
@@ -320,6 +335,36 @@ fn test(paths: &[PathBuf], runs: u64, seed: u64) -> ExitCode {
     } else {
         ExitCode::from(1)
     }
+}
+
+fn calibrate(pairs: &Path, out: Option<&Path>) -> ExitCode {
+    let text = match std::fs::read_to_string(pairs) {
+        Ok(text) => text,
+        Err(error) => {
+            eprintln!("error: cannot read {}: {error}", pairs.display());
+            return ExitCode::from(2);
+        }
+    };
+    let result = match sigmatask::calibration::calibrate_text(&text) {
+        Ok(result) => result,
+        Err(message) => {
+            eprintln!("error: {}: {message}", pairs.display());
+            return ExitCode::from(2);
+        }
+    };
+    println!(
+        "# hand-eye calibration from {} pairs ({} iterations, normalised cost {:.2})",
+        result.pairs, result.iterations, result.normalized_cost
+    );
+    print!("{}", result.toml());
+    if let Some(path) = out {
+        let json = serde_json::to_string_pretty(&result).unwrap_or_default();
+        if let Err(error) = std::fs::write(path, json) {
+            eprintln!("error: cannot write {}: {error}", path.display());
+            return ExitCode::from(2);
+        }
+    }
+    ExitCode::SUCCESS
 }
 
 struct CampaignArgs<'a> {

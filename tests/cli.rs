@@ -138,3 +138,81 @@ fn campaign_runs_every_variant_on_the_same_seeds_and_writes_json_lines() {
     ]);
     assert_eq!(code, 2, "{stderr}");
 }
+
+#[test]
+fn calibrate_reads_pairs_and_prints_lines_for_a_cell_file() {
+    use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+    // A camera 1 m off the workspace; 30 pairs, the pattern poses exact
+    // except for a known 0.2 mm wobble, half as quaternions, half as
+    // matrices.
+    let x = Isometry3::from_parts(
+        Translation3::new(0.7, 0.0, 0.7),
+        UnitQuaternion::from_axis_angle(&Vector3::y_axis(), -2.356),
+    );
+    let y = Isometry3::translation(0.0, 0.0, 0.1);
+    let pose_json = |p: &Isometry3<f64>, matrix: bool| {
+        if matrix {
+            let m = p.to_homogeneous();
+            let entries: Vec<f64> = (0..4)
+                .flat_map(|i| (0..4).map(move |j| m[(i, j)]))
+                .collect();
+            serde_json::json!({ "matrix_row_major": entries })
+        } else {
+            let q = p.rotation.quaternion();
+            serde_json::json!({ "xyz_m": [p.translation.x, p.translation.y, p.translation.z], "quat_wxyz": [q.w, q.i, q.j, q.k] })
+        }
+    };
+    let stations: Vec<serde_json::Value> = (0..60)
+        .map(|i| {
+            let f = i as f64;
+            let g = Isometry3::new(
+                Vector3::new(0.4 + 0.1 * (f * 0.37).sin(), 0.15 * (f * 0.61).cos(), 0.3),
+                Vector3::new(0.4 * (f * 1.3).sin(), 0.4 * (f * 0.7).cos(), 1.2 * (f * 0.5).sin()),
+            );
+            let seen = x.inverse() * g * y * Isometry3::translation(2e-4 * (f * 2.1).sin(), 0.0, 0.0);
+            serde_json::json!({ "base_from_gripper": pose_json(&g, i % 2 == 0), "camera_from_pattern": pose_json(&seen, i % 2 == 1) })
+        })
+        .collect();
+    let file = serde_json::json!({
+        "stations": stations,
+        "noise": { "robot_position_sigma_m": 0.0003, "robot_orientation_sigma_rad": 0.0005,
+                   "camera_lateral_sigma_m": 0.0004, "camera_depth_sigma_m": 0.0016,
+                   "camera_rotation_sigma_rad": [0.005, 0.005, 0.003] }
+    });
+    let dir = std::env::temp_dir();
+    let pairs = dir.join(format!("sigmatask-pairs-{}.json", std::process::id()));
+    let out = dir.join(format!("sigmatask-camera-{}.json", std::process::id()));
+    std::fs::write(&pairs, file.to_string()).expect("written");
+    let (code, stdout, stderr) = sigmatask(&[
+        "calibrate",
+        &pairs.display().to_string(),
+        "--out",
+        &out.display().to_string(),
+    ]);
+    assert_eq!(code, 0, "{stdout}{stderr}");
+    assert!(stdout.contains("from 30 pairs"), "{stdout}");
+    let result: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).expect("out")).expect("JSON");
+    let xyz = &result["base_from_camera"]["xyz_m"];
+    let error = ((xyz[0].as_f64().unwrap() - 0.7).powi(2)
+        + xyz[1].as_f64().unwrap().powi(2)
+        + (xyz[2].as_f64().unwrap() - 0.7).powi(2))
+    .sqrt();
+    assert!(error < 3e-3, "{error}");
+    // The printed lines are a valid [[camera]] table.
+    let lines: String = stdout
+        .lines()
+        .filter(|l| !l.starts_with('#'))
+        .collect::<Vec<_>>()
+        .join("\n");
+    let cell = format!(
+        "name = \"c\"\n[gripper]\nmax_opening_m = 0.085\n[[camera]]\nname = \"camera\"\n{lines}\n"
+    );
+    let description = sigmatask::cell::CellDescription::from_toml(&cell, "c.toml").expect("loads");
+    assert!(description.cameras[0].cross_covariance().norm() > 0.0);
+    let _ = (std::fs::remove_file(pairs), std::fs::remove_file(out));
+    // Bad input: exit status 2 with the reason.
+    let (code, _, stderr) = sigmatask(&["calibrate", "Cargo.toml"]);
+    assert_eq!(code, 2);
+    assert!(stderr.contains("pairs file"), "{stderr}");
+}

@@ -169,6 +169,10 @@ pub struct CameraDescription {
     pub cov_rot_rad2: Option<[[f64; 3]; 3]>,
     /// A full translation covariance (m², row-major), instead of `sigma_trans_m`.
     pub cov_trans_m2: Option<[[f64; 3]; 3]>,
+    /// The cross-covariance `E[δR δtᵀ]` of the pose (rad·m, row-major), as
+    /// a hand-eye calibration gives it (`sigmatask calibrate`); zero when
+    /// absent.
+    pub cov_rot_trans: Option<[[f64; 3]; 3]>,
     /// How a simulated camera errs (ignored by other kinds).
     pub noise: Option<CameraNoiseDescription>,
 }
@@ -269,6 +273,13 @@ impl CameraDescription {
                 Matrix3::identity() * 0.001f64.powi(2),
             ),
         }
+    }
+
+    /// The cross-covariance `E[δR δtᵀ]` of the camera pose.
+    pub fn cross_covariance(&self) -> Matrix3<f64> {
+        self.cov_rot_trans
+            .as_ref()
+            .map_or_else(Matrix3::zeros, |m| Matrix3::from_fn(|i, j| m[i][j]))
     }
 
     /// The covariances of the camera pose (rotation, translation).

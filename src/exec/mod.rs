@@ -173,7 +173,22 @@ impl Context<'_> {
         if let Some(calibrated) = self.calibrated.get(camera) {
             return Ok(calibrated.clone());
         }
-        Ok(CorrelatedPose::from_decoupled(&self.camera_pose(camera)?))
+        let decoupled = self.camera_pose(camera)?;
+        let cross = self
+            .description
+            .camera(camera)
+            .map(|c| c.cross_covariance())
+            .unwrap_or_default();
+        if cross == nalgebra::Matrix3::zeros() {
+            return Ok(CorrelatedPose::from_decoupled(&decoupled));
+        }
+        let mut cov = *CorrelatedPose::from_decoupled(&decoupled).cov();
+        cov.fixed_view_mut::<3, 3>(0, 3).copy_from(&cross);
+        cov.fixed_view_mut::<3, 3>(3, 0)
+            .copy_from(&cross.transpose());
+        CorrelatedPose::new(*decoupled.mean(), cov).map_err(|e| {
+            ExecError::Description(format!("camera `{camera}`: its cross-covariance: {e}"))
+        })
     }
 }
 
