@@ -46,6 +46,7 @@ pub mod check;
 pub mod diagnostic;
 pub mod estimate;
 pub mod exec;
+pub mod plot;
 pub mod search;
 pub mod suggest;
 pub mod syntax;

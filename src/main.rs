@@ -48,6 +48,9 @@ enum Command {
         /// Write the whole trace as JSON here.
         #[arg(long)]
         json: Option<PathBuf>,
+        /// Draw the beliefs of every step (and the search) as SVG here.
+        #[arg(long)]
+        plot: Option<PathBuf>,
     },
     /// Run every task's expectations over seeded runs.
     ///
@@ -107,6 +110,9 @@ enum Command {
         /// A cell description to run in, instead of the task's own.
         #[arg(long)]
         cell: Option<PathBuf>,
+        /// Draw the search times of the variants side by side as SVG here.
+        #[arg(long)]
+        plot: Option<PathBuf>,
     },
 }
 
@@ -119,7 +125,14 @@ fn main() -> ExitCode {
             cell,
             seed,
             json,
-        } => run(&file, cell.as_deref(), seed, json.as_deref()),
+            plot,
+        } => run(
+            &file,
+            cell.as_deref(),
+            seed,
+            json.as_deref(),
+            plot.as_deref(),
+        ),
         Command::Test { paths, runs, seed } => test(&paths, runs, seed),
         Command::Calibrate { pairs, out } => calibrate(&pairs, out.as_deref()),
         Command::Campaign {
@@ -130,6 +143,7 @@ fn main() -> ExitCode {
             json,
             seed,
             cell,
+            plot,
         } => campaign(&CampaignArgs {
             file: &file,
             trials,
@@ -138,6 +152,7 @@ fn main() -> ExitCode {
             json: json.as_deref(),
             seed,
             cell: cell.as_deref(),
+            plot: plot.as_deref(),
         }),
     }
 }
@@ -202,7 +217,24 @@ fn run_once(prepared: &Prepared, seed: u64) -> Result<Trace, String> {
         .map_err(|e| e.to_string())
 }
 
-fn run(file: &Path, cell: Option<&Path>, seed: u64, json: Option<&Path>) -> ExitCode {
+fn write_svg(path: &Path, svg: Result<String, String>) -> Result<(), ExitCode> {
+    let svg = svg.map_err(|message| {
+        eprintln!("error: cannot draw {}: {message}", path.display());
+        ExitCode::from(2)
+    })?;
+    std::fs::write(path, svg).map_err(|error| {
+        eprintln!("error: cannot write {}: {error}", path.display());
+        ExitCode::from(2)
+    })
+}
+
+fn run(
+    file: &Path,
+    cell: Option<&Path>,
+    seed: u64,
+    json: Option<&Path>,
+    plot: Option<&Path>,
+) -> ExitCode {
     let prepared = match prepare(file, cell) {
         Ok(p) => p,
         Err(code) => return code,
@@ -216,6 +248,11 @@ fn run(file: &Path, cell: Option<&Path>, seed: u64, json: Option<&Path>) -> Exit
         }
     };
     print!("{}", trace.table());
+    if let Some(path) = plot
+        && let Err(code) = write_svg(path, sigmatask::plot::run_svg(&trace))
+    {
+        return code;
+    }
     if let Some(path) = json
         && let Err(error) = std::fs::write(path, trace.to_json())
     {
@@ -375,6 +412,7 @@ struct CampaignArgs<'a> {
     json: Option<&'a Path>,
     seed: u64,
     cell: Option<&'a Path>,
+    plot: Option<&'a Path>,
 }
 
 fn campaign(args: &CampaignArgs<'_>) -> ExitCode {
@@ -482,6 +520,11 @@ fn campaign(args: &CampaignArgs<'_>) -> ExitCode {
         }
     }
     let summaries = sigmatask::campaign::summarize(&records);
+    if let Some(path) = args.plot
+        && let Err(code) = write_svg(path, sigmatask::plot::campaign_svg(&records, &summaries))
+    {
+        return code;
+    }
     println!(
         "{shown}: {} trials per variant, seeds {}..{}",
         args.trials.max(1),

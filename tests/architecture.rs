@@ -128,6 +128,8 @@ fn module_boundaries_hold() {
         &["miette::"],
         &["diagnostic.rs", "syntax/span.rs"],
     ));
+    // Only the pictures draw.
+    violations.extend(forbid("", &["plotters"], &["plot.rs"]));
     assert!(
         violations.is_empty(),
         "boundary violations:\n{}",

@@ -352,6 +352,13 @@ pub(super) fn insert(ctx: &mut Context<'_>, insert: &Insert) -> Result<StepResul
         "capture_width_m": capture,
         "region_scale": details_clip.unwrap_or(1.0),
         "contact_tool": PoseRecord::from(&contact_tool),
+        // The path for pictures: at most 400 of its points.
+        "path_m": pattern
+            .waypoints
+            .iter()
+            .step_by(pattern.waypoints.len().div_ceil(400).max(1))
+            .map(|p| [p.x, p.y])
+            .collect::<Vec<_>>(),
     });
     if let Some(q) = truth {
         let d = q - mean;

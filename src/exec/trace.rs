@@ -85,7 +85,16 @@ pub struct PartRecord {
     pub nees: Option<f64>,
     /// Its degrees of freedom (the rank of the covariance).
     pub nees_dof: Option<usize>,
+    /// The position covariance in the belief frame's xy plane (m²): the
+    /// table plane for a belief in the base.
+    pub cov_xy: [[f64; 2]; 2],
+    /// For particles: up to 200 of their positions in that plane (m),
+    /// drawn in proportion to their weights.
+    pub samples_xy_m: Option<Vec<[f64; 2]>>,
 }
+
+/// Particles shown in a trace, at most.
+const SHOWN_PARTICLES: usize = 200;
 
 fn rows(m: &Matrix3<f64>) -> [[f64; 3]; 3] {
     [
@@ -106,13 +115,19 @@ impl PartRecord {
             Representation::Gaussian(g) => (g.clone(), None),
             Representation::Particles(p) => (p.fit_gaussian().ok()?, Some(p.len())),
         };
-        Some(PartRecord::from_gaussian(
-            name,
-            belief.frame,
-            &gaussian,
-            particles,
-            truth,
-        ))
+        let mut record = PartRecord::from_gaussian(name, belief.frame, &gaussian, particles, truth);
+        if let Representation::Particles(p) = &belief.representation {
+            let picks = p
+                .weights()
+                .systematic_with_offset(SHOWN_PARTICLES.min(p.len()), 0.5);
+            record.samples_xy_m = Some(
+                picks
+                    .iter()
+                    .map(|&i| [p.poses()[i].translation.x, p.poses()[i].translation.y])
+                    .collect(),
+            );
+        }
+        Some(record)
     }
 
     fn from_gaussian(
@@ -152,6 +167,11 @@ impl PartRecord {
             truth: true_pose.as_ref().map(PoseRecord::from),
             nees: nees.map(|(n, _)| n),
             nees_dof: nees.map(|(_, d)| d),
+            cov_xy: {
+                let c = gaussian.cov_trans();
+                [[c[(0, 0)], c[(0, 1)]], [c[(1, 0)], c[(1, 1)]]]
+            },
+            samples_xy_m: None,
         }
     }
 }
