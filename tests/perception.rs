@@ -46,3 +46,46 @@ fn calibrated_and_located_beliefs_are_honest() {
         assert!((0.90..=0.98).contains(&inside), "{what}: coverage {inside}");
     }
 }
+
+#[test]
+fn beliefs_registered_from_point_clouds_are_honest() {
+    // The built-in cell with its camera reporting point clouds: the box
+    // registered to the cloud, the covariance by Monte Carlo over the
+    // calibration (σ 2 px focal, 1.5 px principal point) and the depth
+    // noise, composed with the hand-eye pose. 100 seeds, both parts.
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let path = root.join("tasks/perception.task");
+    let source = std::fs::read_to_string(&path).expect("task");
+    let compiled = sigmatask::compile_in(
+        &source,
+        Some(&path),
+        Some(&root.join("tasks/cells/cloud.toml")),
+    );
+    let task = compiled.task.expect("checks");
+    let nees: Vec<f64> = (0..100u64)
+        .into_par_iter()
+        .flat_map_iter(|seed| {
+            let mut cell = sigmatask::cell::open(&compiled.cell, seed).expect("opens");
+            let config = sigmatask::exec::ExecConfig {
+                seed,
+                ..Default::default()
+            };
+            let trace =
+                sigmatask::exec::run(&task, &compiled.cell, &mut cell, &config).expect("runs");
+            assert!(trace.steps.iter().all(|s| s.outcome.is_ok()), "seed {seed}");
+            [
+                trace.steps[0].parts["obj1"].nees.expect("truth"),
+                trace.steps[1].parts["obj2"].nees.expect("truth"),
+            ]
+        })
+        .collect();
+    let n = nees.len() as f64;
+    let mean = nees.iter().sum::<f64>() / n;
+    let inside = nees.iter().filter(|v| **v <= 12.59).count() as f64 / n;
+    println!(
+        "point clouds: mean NEES {mean:.2} (dof 6) over {n} beliefs, inside the 95 % region {:.1} %",
+        inside * 100.0
+    );
+    assert!((mean - 6.0).abs() <= 0.6, "mean NEES {mean}");
+    assert!((0.90..=0.98).contains(&inside), "coverage {inside}");
+}

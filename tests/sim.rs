@@ -201,3 +201,91 @@ fn a_spiral_pressed_onto_the_pin_finds_the_hole() {
     assert!(lateral < 0.6e-3, "found {lateral} m from the pin axis");
     println!("found after {:.1} s of cell time", cell.now() - start);
 }
+
+/// Distance of a point (part frame) from the surface of a centred box.
+fn box_distance(p: &nalgebra::Point3<f64>, half: &Vector3<f64>) -> f64 {
+    let q = p.coords.abs() - half;
+    let outside = q.map(|v| v.max(0.0)).norm();
+    let inside = q.max().min(0.0);
+    outside + inside.abs()
+}
+
+fn cloud_of(focal_sigma: f64, seed: u64) -> (Vec<nalgebra::Point3<f64>>, Isometry3<f64>) {
+    let mut description = CellDescription::builtin();
+    description.cameras[0].cloud = Some(sigmatask::cell::description::CloudDescription {
+        resolution_px: [1280, 1024],
+        focal_px: [1000.0, 1000.0],
+        principal_px: [640.0, 512.0],
+        focal_sigma_px: [focal_sigma, focal_sigma],
+        principal_sigma_px: [0.0, 0.0],
+        depth_sigma_m: 0.3e-3,
+        stride_px: 3,
+    });
+    let mut cell = sigmatask::cell::open(&description, seed).expect("opens");
+    cell.prepare(&[block("obj2", false)]).expect("prepares");
+    let seen = cell
+        .observe("camera", &block("obj2", false), None)
+        .expect("sees");
+    let Observation::PointCloud {
+        points_in_camera, ..
+    } = seen
+    else {
+        panic!("a point cloud");
+    };
+    // The true camera pose is the described one up to its hand-eye error;
+    // compare in the camera frame through the true part pose seen from the
+    // described camera, which the error only shifts rigidly.
+    let truth = cell.truth().expect("truth");
+    let camera = truth.camera_in_base("camera").expect("camera");
+    let part = truth.part_in_base("obj2").expect("part");
+    (points_in_camera, camera.inverse() * part)
+}
+
+#[test]
+fn a_point_cloud_lies_on_the_seen_faces_within_its_depth_noise() {
+    let half = Vector3::new(0.01, 0.025, 0.055);
+    let (points, camera_from_part) = cloud_of(0.0, 5);
+    assert!(points.len() > 200, "{} points", points.len());
+    let in_part: Vec<_> = points
+        .iter()
+        .map(|p| camera_from_part.inverse() * p)
+        .collect();
+    let rms = (in_part
+        .iter()
+        .map(|p| box_distance(p, &half).powi(2))
+        .sum::<f64>()
+        / in_part.len() as f64)
+        .sqrt();
+    // Depth σ 0.3 mm at 1 m, about 0.14 mm at 0.68 m; along oblique rays
+    // the distance to the face is smaller still.
+    assert!(rms < 0.2e-3, "rms {rms}");
+    // At least two faces are seen (the top and the one facing the camera).
+    let top = in_part
+        .iter()
+        .filter(|p| (p.z - half.z).abs() < 1e-3)
+        .count();
+    let side = in_part
+        .iter()
+        .filter(|p| (p.x - half.x).abs() < 1e-3)
+        .count();
+    assert!(top > 20 && side > 20, "top {top}, side {side}");
+    // A miscalibrated focal length (σ 10 px) distorts the cloud well
+    // beyond its noise: what the registration's Monte Carlo accounts for.
+    let worst = (0..6)
+        .map(|seed| {
+            let (points, camera_from_part) = cloud_of(10.0, seed);
+            let d: Vec<f64> = points
+                .iter()
+                .map(|p| box_distance(&(camera_from_part.inverse() * p), &half))
+                .collect();
+            (d.iter().map(|x| x * x).sum::<f64>() / d.len() as f64).sqrt()
+        })
+        .fold(0.0, f64::max);
+    println!(
+        "point cloud: {} points, {top} on the top face, {side} on the side; RMS distance to the true surface {:.3} mm, {:.3} mm at worst with a 10 px focal error",
+        points.len(),
+        rms * 1e3,
+        worst * 1e3
+    );
+    assert!(worst > 2.0 * rms, "miscalibrated rms {worst} vs {rms}");
+}

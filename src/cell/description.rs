@@ -175,6 +175,38 @@ pub struct CameraDescription {
     pub cov_rot_trans: Option<[[f64; 3]; 3]>,
     /// How a simulated camera errs (ignored by other kinds).
     pub noise: Option<CameraNoiseDescription>,
+    /// A 3D camera that reports point clouds rather than pose estimates:
+    /// its image and its intrinsic calibration with the calibration's
+    /// uncertainty. Absent: the camera reports pose estimates.
+    pub cloud: Option<CloudDescription>,
+}
+
+/// A pinhole 3D camera's image, calibration and depth noise.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CloudDescription {
+    /// Image size, width and height (px).
+    pub resolution_px: [usize; 2],
+    /// Focal lengths fx, fy (px), as calibrated.
+    pub focal_px: [f64; 2],
+    /// Principal point cx, cy (px), as calibrated.
+    pub principal_px: [f64; 2],
+    /// σ of the calibrated focal lengths (px).
+    #[serde(default)]
+    pub focal_sigma_px: [f64; 2],
+    /// σ of the calibrated principal point (px).
+    #[serde(default)]
+    pub principal_sigma_px: [f64; 2],
+    /// σ of a point's depth along its ray at 1 m (m); it grows with the
+    /// square of the depth, as a stereo camera's does.
+    pub depth_sigma_m: f64,
+    /// Every how many pixels a point is reported (default 4).
+    #[serde(default = "default_stride")]
+    pub stride_px: usize,
+}
+
+fn default_stride() -> usize {
+    4
 }
 
 /// The noise of a simulated 3D camera's pose estimates, in the camera frame

@@ -4,7 +4,10 @@
 //!
 //! - [`grasp`]: the quasi-static squeeze of a box between two parallel jaws
 //!   and the particle filter weighted by the measured finger width.
+//! - [`camera`]: a part's pose from a point cloud (point-to-plane
+//!   registration of its box) with Monte Carlo uncertainty.
 //! - [`handeye`]: `A X = X B` for a fixed camera, with the covariance of `X`.
 
+pub mod camera;
 pub mod grasp;
 pub mod handeye;

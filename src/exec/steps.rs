@@ -8,6 +8,7 @@ use super::trace::StepOutcome;
 use super::{Context, ExecError};
 use crate::belief::{Particles, PoseGaussian};
 use crate::cell::{CellError, GripOutcome, Observation};
+use crate::estimate::camera::{CameraModel, register, register_without_prior, uncertainty};
 use crate::estimate::grasp::{self as grasp_filter, GraspUpdate, SqueezeModel};
 use crate::estimate::handeye::{self, HandEyeNoise, Station as HandEyeStation};
 use nalgebra::{Isometry3, Matrix3, Translation3, UnitQuaternion, Vector3};
@@ -61,6 +62,7 @@ pub(super) fn locate(
         Ok(o) => o,
         Err(error) => return Ok(result.fault(error)),
     };
+    let mut cloud_note: Option<serde_json::Value> = None;
     let camera_from_part = match observation {
         Observation::Pose {
             camera_from_part,
@@ -74,12 +76,63 @@ pub(super) fn locate(
                 }));
             }
         },
-        Observation::PointCloud { .. } => {
-            result.outcome = StepOutcome::NotAvailable {
-                what: "registration of point clouds (the camera sent a point cloud, not a pose estimate)"
-                    .to_string(),
+        Observation::PointCloud {
+            points_in_camera,
+            intrinsics,
+            depth_sigma,
+        } => {
+            let half = geometry.size / 2.0;
+            let camera_mean = *base_from_camera.mean();
+            let fit = match &hint {
+                Some(prior) => register(&points_in_camera, &half, &(camera_mean.inverse() * prior)),
+                None => register_without_prior(
+                    &points_in_camera,
+                    &half,
+                    &(camera_mean.rotation.inverse() * Vector3::z()),
+                    &camera_mean.rotation.inverse(),
+                ),
             };
-            return Ok(result);
+            let model = CameraModel {
+                focal: intrinsics.focal,
+                principal: intrinsics.principal,
+                focal_sigma: intrinsics.focal_sigma,
+                principal_sigma: intrinsics.principal_sigma,
+                depth_sigma,
+            };
+            let estimate = fit.and_then(|fit| {
+                let belief = uncertainty(
+                    &points_in_camera,
+                    &half,
+                    &fit.camera_from_part,
+                    &model,
+                    samples,
+                    &mut ctx.rng,
+                )?;
+                Ok((fit, belief))
+            });
+            match estimate {
+                Ok((fit, belief)) => {
+                    cloud_note = Some(json!({
+                        "points": points_in_camera.len(),
+                        "rms_m": fit.rms,
+                        "iterations": fit.iterations,
+                        "samples": samples,
+                        "from_prior": hint.is_some(),
+                    }));
+                    result.log.approximations.push(format!(
+                        "{name}: {} points registered to the box (RMS {:.2} mm); covariance from {samples} Monte Carlo draws of the calibration and depth noise",
+                        points_in_camera.len(),
+                        fit.rms * 1e3
+                    ));
+                    belief
+                }
+                Err(error) => {
+                    result.outcome = StepOutcome::MeasurementInconsistent {
+                        detail: format!("registration of {name}: {error}"),
+                    };
+                    return Ok(result);
+                }
+            }
         }
     };
     let base_from_part = full.compose(&camera_from_part);
@@ -88,9 +141,11 @@ pub(super) fn locate(
         "{name}: first-order propagation through the camera pose; dropped rotation–translation correlation up to {:.2}",
         dropped.max_correlation
     ));
-    result.log.approximations.push(format!(
-        "{name}: the camera reported a pose with covariance; samples={samples} are for point clouds and were not drawn"
-    ));
+    if cloud_note.is_none() {
+        result.log.approximations.push(format!(
+            "{name}: the camera reported a pose with covariance; samples={samples} are for point clouds and were not drawn"
+        ));
+    }
     if ctx.store.get(&name).is_some() {
         result.log.approximations.push(format!(
             "{name}: the earlier belief is replaced, not fused (camera estimates share the hand-eye error)"
@@ -109,6 +164,9 @@ pub(super) fn locate(
         "hand_eye_contribution": sigmas(&only_hand_eye),
         "dropped_max_correlation": dropped.max_correlation,
     });
+    if let Some(note) = cloud_note {
+        result.details["point_cloud"] = note;
+    }
     ctx.store.set(
         &name,
         PartBelief {

@@ -56,6 +56,9 @@ pub struct SimCell {
     world: Option<SimWorld>,
     /// The cameras' true poses in the base.
     cameras: HashMap<String, Isometry3<f64>>,
+    /// Point-cloud cameras' true intrinsics (focal, principal point; px):
+    /// their calibration is off by a draw of its stated uncertainty.
+    intrinsics: HashMap<String, ([f64; 2], [f64; 2])>,
     /// Time spent outside physics steps (camera acquisitions), s.
     idle: f64,
     /// The force-sensor bias removed by the last tare (tool frame, N).
@@ -105,6 +108,7 @@ impl SimCell {
             rng: StdRng::seed_from_u64(seed ^ 0x5eed_5eed_5eed_5eed),
             world: None,
             cameras: HashMap::new(),
+            intrinsics: HashMap::new(),
             idle: 0.0,
             tare: Vector3::zeros(),
         }
@@ -225,6 +229,115 @@ impl SimCell {
     }
 }
 
+impl SimCell {
+    /// What a stereo camera sees of `part`: a ray per `stride` pixels over
+    /// the part's image, cast in the world with the camera's true pose and
+    /// true intrinsics; where it first meets the part, the depth gets the
+    /// camera's noise (σ growing with depth²), and the point is reported as
+    /// the camera computes it, with its nominal calibration.
+    fn point_cloud(
+        &mut self,
+        camera: &str,
+        base_from_camera: &Isometry3<f64>,
+        cloud: &crate::cell::description::CloudDescription,
+        part: &PartGeometry,
+        truth: &Isometry3<f64>,
+    ) -> Result<Observation, CellError> {
+        let (focal, principal) = self
+            .intrinsics
+            .get(camera)
+            .copied()
+            .unwrap_or((cloud.focal_px, cloud.principal_px));
+        let camera_from_part = base_from_camera.inverse() * truth;
+        // The part's image: its box, grown by its tallest pin.
+        let reach = part
+            .features
+            .iter()
+            .filter(|f| f.shape == FeatureShape::Pin)
+            .map(|f| f.length)
+            .fold(0.0, f64::max);
+        let half = part.size / 2.0 + Vector3::repeat(reach);
+        let (mut u0, mut u1, mut v0, mut v1) = (
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        );
+        for i in 0..8 {
+            let corner = Vector3::new(
+                if i & 1 == 0 { -half.x } else { half.x },
+                if i & 2 == 0 { -half.y } else { half.y },
+                if i & 4 == 0 { -half.z } else { half.z },
+            );
+            let p = camera_from_part * nalgebra::Point3::from(corner);
+            if p.z <= 1e-3 {
+                return Err(CellError::NotSupported {
+                    capability: format!(
+                        "seeing `{}`, which is behind camera `{camera}`",
+                        part.name
+                    ),
+                });
+            }
+            let (u, v) = (
+                focal[0] * p.x / p.z + principal[0],
+                focal[1] * p.y / p.z + principal[1],
+            );
+            (u0, u1, v0, v1) = (u0.min(u), u1.max(u), v0.min(v), v1.max(v));
+        }
+        let [width, height] = cloud.resolution_px.map(|r| r as f64);
+        let (u0, u1) = (
+            u0.max(0.0).floor() as usize,
+            u1.min(width - 1.0).ceil().max(0.0) as usize,
+        );
+        let (v0, v1) = (
+            v0.max(0.0).floor() as usize,
+            v1.min(height - 1.0).ceil().max(0.0) as usize,
+        );
+        let stride = cloud.stride_px.max(1);
+        let origin = base_from_camera.translation.vector;
+        let mut points = Vec::new();
+        for v in (v0..=v1).step_by(stride) {
+            for u in (u0..=u1).step_by(stride) {
+                let (uf, vf) = (u as f64, v as f64);
+                let ray = Vector3::new(
+                    (uf - principal[0]) / focal[0],
+                    (vf - principal[1]) / focal[1],
+                    1.0,
+                );
+                let direction = base_from_camera.rotation * ray.normalize();
+                let hit = self.world()?.cast_ray(&origin, &direction, 5.0);
+                let Some((distance, Some(name))) = hit else {
+                    continue;
+                };
+                if name != part.name {
+                    continue;
+                }
+                let depth = distance * ray.normalize().z;
+                let noisy = depth
+                    + cloud.depth_sigma_m
+                        * depth
+                        * depth
+                        * self.rng.sample::<f64, _>(rand_distr::StandardNormal);
+                points.push(nalgebra::Point3::new(
+                    noisy * (uf - cloud.principal_px[0]) / cloud.focal_px[0],
+                    noisy * (vf - cloud.principal_px[1]) / cloud.focal_px[1],
+                    noisy,
+                ));
+            }
+        }
+        Ok(Observation::PointCloud {
+            points_in_camera: points,
+            intrinsics: Intrinsics {
+                focal: cloud.focal_px,
+                principal: cloud.principal_px,
+                focal_sigma: cloud.focal_sigma_px,
+                principal_sigma: cloud.principal_sigma_px,
+            },
+            depth_sigma: cloud.depth_sigma_m,
+        })
+    }
+}
+
 impl GroundTruth for SimCell {
     fn part_in_base(&self, part: &str) -> Option<Isometry3<f64>> {
         self.world.as_ref()?.part_pose(part)
@@ -271,6 +384,16 @@ impl Cell for SimCell {
             let (cov_rot, cov_trans) = camera.covariances();
             let truth = perturbed(&mut self.rng, &described, &cov_rot, &cov_trans);
             self.cameras.insert(camera.name.clone(), truth);
+            if let Some(cloud) = &camera.cloud {
+                let mut off = |nominal: [f64; 2], sigma: [f64; 2]| {
+                    let z = standard_normal(&mut self.rng);
+                    [nominal[0] + sigma[0] * z.x, nominal[1] + sigma[1] * z.y]
+                };
+                let focal = off(cloud.focal_px, cloud.focal_sigma_px);
+                let principal = off(cloud.principal_px, cloud.principal_sigma_px);
+                self.intrinsics
+                    .insert(camera.name.clone(), (focal, principal));
+            }
         }
         // Let the parts settle on the table.
         for _ in 0..200 {
@@ -295,6 +418,9 @@ impl Cell for SimCell {
                 message: format!("`{}` is not in the cell", part.name),
             })?;
         self.idle += OBSERVE_TIME;
+        if let Some(cloud) = &description.cloud {
+            return self.point_cloud(camera, &base_from_camera, cloud, part, &truth);
+        }
         let (cov_rot, cov_trans) = camera_noise(&description);
         let camera_from_part = perturbed(
             &mut self.rng,

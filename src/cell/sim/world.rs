@@ -383,6 +383,38 @@ impl SimWorld {
         self.weld = Some((part.to_string(), handle));
     }
 
+    /// The first surface a ray from `origin` along the unit `direction`
+    /// meets within `max` (m), and the part it belongs to (`None` for the
+    /// table or the robot).
+    pub fn cast_ray(
+        &self,
+        origin: &Vector3<f64>,
+        direction: &Vector3<f64>,
+        max: f64,
+    ) -> Option<(f64, Option<&str>)> {
+        let ray = Ray::new(convert::vector(origin), convert::vector(direction));
+        let mut best: Option<(f64, Option<RigidBodyHandle>)> = None;
+        for (_, collider) in self.physics.colliders.iter() {
+            let limit = best.map_or(max, |b| b.0);
+            if let Some(distance) =
+                collider
+                    .shape()
+                    .cast_ray(collider.position(), &ray, limit, true)
+                && best.is_none_or(|b| distance < b.0)
+            {
+                best = Some((distance, collider.parent()));
+            }
+        }
+        let (distance, body) = best?;
+        let part = body.and_then(|handle| {
+            self.parts
+                .iter()
+                .find(|(_, p)| p.body == handle)
+                .map(|(name, _)| name.as_str())
+        });
+        Some((distance, part))
+    }
+
     /// Removes the weld, if any.
     pub fn unweld(&mut self) {
         if let Some((_, handle)) = self.weld.take() {

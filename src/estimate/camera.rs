@@ -1,0 +1,371 @@
+//! A part's pose from a 3D camera's point cloud: registration of the
+//! part's box to the points, and its uncertainty by Monte Carlo over the
+//! camera's calibration and depth noise (ALGORITHMS.md §3).
+//!
+//! Registration is point-to-plane least squares: each point is paired with
+//! the nearest face of the box at the current estimate, its residual is its
+//! signed distance to that face, and Gauss–Newton moves the pose (left
+//! perturbation in the camera frame) with Huber weights, so that points on
+//! a pin or past an edge do not drag it. The start is the prior when there
+//! is one; otherwise the box is taken upright on the table (whose normal
+//! the caller gives in the camera frame), at the points' centroid pushed
+//! half a side away from the camera, at each of four yaws 90° apart from
+//! the points' principal direction, and the best fit wins (by the median
+//! distance of the points, which a pin's points do not sway). A box's yaw
+//! is ambiguous by 180° to its shape alone: of two equally good fits the one
+//! nearer a reference orientation is kept (the executor gives the base's
+//! axes). Each fit is trimmed: a second round leaves out the points beyond
+//! 3 robust σ of the first (those on a pin or on another part).
+//!
+//! The uncertainty: for each of `samples` draws, the cloud is re-derived as
+//! the camera would have computed it with a draw of its intrinsic
+//! calibration (focal lengths, principal point) and fresh depth noise, and
+//! registered again from the estimate; the spread of those estimates is the
+//! covariance of the pose.
+
+use crate::belief::PoseGaussian;
+use crate::belief::so3::{exp, hat, log};
+use nalgebra::{
+    Isometry3, Matrix3, Matrix6, Point3, Translation3, UnitQuaternion, Vector3, Vector6,
+};
+use rand::Rng;
+use rand::RngExt;
+use rand_distr::StandardNormal;
+
+/// The camera's calibration as it reports it, and its uncertainty.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CameraModel {
+    /// Focal lengths (px).
+    pub focal: [f64; 2],
+    /// Principal point (px).
+    pub principal: [f64; 2],
+    /// σ of the focal lengths (px).
+    pub focal_sigma: [f64; 2],
+    /// σ of the principal point (px).
+    pub principal_sigma: [f64; 2],
+    /// σ of a depth at 1 m (m), growing with depth².
+    pub depth_sigma: f64,
+}
+
+/// Why a cloud could not be registered.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RegistrationError {
+    /// Too few points to fix six degrees of freedom.
+    #[error("the camera saw {0} points of the part; registration needs at least 12")]
+    TooFewPoints(usize),
+    /// The normal equations are singular: the points do not fix the pose.
+    #[error("the points do not fix the part's pose (they lie on too few faces)")]
+    Degenerate,
+}
+
+/// A registration.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Registration {
+    /// The part in the camera frame.
+    pub camera_from_part: Isometry3<f64>,
+    /// RMS distance of the points to the box (m).
+    pub rms: f64,
+    /// Gauss–Newton iterations.
+    pub iterations: usize,
+    /// The points fitted (after trimming).
+    pub points: usize,
+}
+
+/// Huber threshold on a point's distance to the box (m).
+const HUBER: f64 = 1.5e-3;
+
+/// The signed distance of `q` (part frame) to the nearest face of the box
+/// and that face's outward normal.
+fn nearest_face(q: &Vector3<f64>, half: &Vector3<f64>) -> (f64, Vector3<f64>) {
+    // The face whose plane is nearest, among those the point projects onto
+    // or, outside the box, the one it is farthest beyond.
+    let mut best = (f64::INFINITY, Vector3::zeros(), f64::INFINITY);
+    for k in 0..3 {
+        for sign in [-1.0, 1.0] {
+            let d = sign * q[k] - half[k];
+            // Distance to the face rectangle, not just its plane.
+            let mut outside = 0.0;
+            for j in 0..3 {
+                if j != k {
+                    outside += (q[j].abs() - half[j]).max(0.0).powi(2);
+                }
+            }
+            let distance = (d * d + outside).sqrt();
+            if distance < best.2 {
+                let mut n = Vector3::zeros();
+                n[k] = sign;
+                best = (d, n, distance);
+            }
+        }
+    }
+    (best.0, best.1)
+}
+
+fn perturb(pose: &Isometry3<f64>, delta: &Vector6<f64>) -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::from(pose.translation.vector + delta.fixed_rows::<3>(3)),
+        exp(&delta.fixed_rows::<3>(0).into_owned()) * pose.rotation,
+    )
+}
+
+/// Registers the box of half-sides `half` to `points` (camera frame) from
+/// `start`.
+///
+/// ```
+/// use nalgebra::{Isometry3, Point3, Vector3};
+/// use sigmatask::estimate::camera::register;
+/// let half = Vector3::new(0.01, 0.025, 0.055);
+/// let truth = Isometry3::new(Vector3::new(0.0, 0.0, 0.7), Vector3::new(0.3, 0.2, 0.1));
+/// // Points on three faces of the box.
+/// let mut points = Vec::new();
+/// for i in 0..10 { for j in 0..10 {
+///     let (a, b) = (i as f64 / 9.0 * 2.0 - 1.0, j as f64 / 9.0 * 2.0 - 1.0);
+///     for q in [Vector3::new(-half.x, a * half.y, b * half.z), Vector3::new(a * half.x, -half.y, b * half.z), Vector3::new(a * half.x, b * half.y, -half.z)] {
+///         points.push(truth * Point3::from(q));
+///     }
+/// }}
+/// let start = Isometry3::new(Vector3::new(0.003, -0.002, 0.705), Vector3::new(0.33, 0.18, 0.12));
+/// let fit = register(&points, &half, &start).unwrap();
+/// assert!((fit.camera_from_part.translation.vector - truth.translation.vector).norm() < 1e-9);
+/// ```
+pub fn register(
+    points: &[Point3<f64>],
+    half: &Vector3<f64>,
+    start: &Isometry3<f64>,
+) -> Result<Registration, RegistrationError> {
+    if points.len() < 12 {
+        return Err(RegistrationError::TooFewPoints(points.len()));
+    }
+    let first = gauss_newton(points, half, start)?;
+    // Trimmed: points far from the fitted box (on a pin, on another part)
+    // are left out and the fit repeated from where it stands.
+    let distances = distances(points, half, &first.camera_from_part);
+    let scale = 1.4826 * median(&distances);
+    let threshold = (3.0 * scale).max(TRIM_FLOOR);
+    let kept: Vec<Point3<f64>> = points
+        .iter()
+        .zip(&distances)
+        .filter(|(_, d)| **d <= threshold)
+        .map(|(p, _)| *p)
+        .collect();
+    if kept.len() == points.len() || kept.len() < 12 {
+        return Ok(first);
+    }
+    let mut second = gauss_newton(&kept, half, &first.camera_from_part)?;
+    second.iterations += first.iterations;
+    Ok(second)
+}
+
+/// Points farther than this from the box are always kept out of a trimmed
+/// fit's second round only beyond 3 robust σ of the first (m).
+const TRIM_FLOOR: f64 = 1e-3;
+
+fn distances(points: &[Point3<f64>], half: &Vector3<f64>, pose: &Isometry3<f64>) -> Vec<f64> {
+    let inverse = pose.rotation.inverse();
+    points
+        .iter()
+        .map(|p| {
+            nearest_face(&(inverse * (p.coords - pose.translation.vector)), half)
+                .0
+                .abs()
+        })
+        .collect()
+}
+
+fn median(values: &[f64]) -> f64 {
+    let mut v = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    v.get(v.len() / 2).copied().unwrap_or(0.0)
+}
+
+/// Gauss–Newton from `start` on all `points`.
+fn gauss_newton(
+    points: &[Point3<f64>],
+    half: &Vector3<f64>,
+    start: &Isometry3<f64>,
+) -> Result<Registration, RegistrationError> {
+    let mut pose = *start;
+    let mut iterations = 0;
+    for iteration in 0..50 {
+        iterations = iteration + 1;
+        let (mut h, mut g) = (Matrix6::zeros(), Vector6::zeros());
+        let r_t = pose.rotation.to_rotation_matrix().into_inner().transpose();
+        for p in points {
+            let rel = p.coords - pose.translation.vector;
+            let q = r_t * rel;
+            let (d, n) = nearest_face(&q, half);
+            // dq/dω = Rᵀ [p − t]x, dq/dv = −Rᵀ.
+            let dq_dw = r_t * hat(&rel);
+            let mut j = Vector6::zeros();
+            j.fixed_rows_mut::<3>(0).copy_from(&(dq_dw.transpose() * n));
+            j.fixed_rows_mut::<3>(3)
+                .copy_from(&(-(r_t.transpose() * n)));
+            let w = if d.abs() <= HUBER {
+                1.0
+            } else {
+                HUBER / d.abs()
+            };
+            h += j * j.transpose() * w;
+            g += j * d * w;
+        }
+        let Some(inverse) = h.try_inverse() else {
+            return Err(RegistrationError::Degenerate);
+        };
+        let step = -inverse * g;
+        if !step.iter().all(|v| v.is_finite()) {
+            return Err(RegistrationError::Degenerate);
+        }
+        pose = perturb(&pose, &step);
+        if step.norm() < 1e-10 {
+            break;
+        }
+    }
+    let d = distances(points, half, &pose);
+    let rms = (d.iter().map(|x| x * x).sum::<f64>() / d.len() as f64).sqrt();
+    Ok(Registration {
+        camera_from_part: pose,
+        rms,
+        iterations,
+        points: points.len(),
+    })
+}
+
+/// A start for [`register`] without a prior: the box upright (`up` is the
+/// table's normal in the camera frame), at four yaws about the points'
+/// principal direction in the table plane, at their centroid pushed half a
+/// side away from the camera; the best of the four registrations.
+pub fn register_without_prior(
+    points: &[Point3<f64>],
+    half: &Vector3<f64>,
+    up: &Vector3<f64>,
+    reference: &UnitQuaternion<f64>,
+) -> Result<Registration, RegistrationError> {
+    if points.len() < 12 {
+        return Err(RegistrationError::TooFewPoints(points.len()));
+    }
+    let up = up.normalize();
+    let centroid: Vector3<f64> =
+        points.iter().map(|p| p.coords).sum::<Vector3<f64>>() / points.len() as f64;
+    // The table-plane axes: the camera's view direction projected, and its
+    // perpendicular.
+    let view = (Vector3::z() - up * up.z)
+        .try_normalize(1e-9)
+        .unwrap_or(Vector3::x());
+    let side = up.cross(&view);
+    let mut scatter = nalgebra::Matrix2::zeros();
+    for p in points {
+        let d = p.coords - centroid;
+        let v = nalgebra::Vector2::new(d.dot(&view), d.dot(&side));
+        scatter += v * v.transpose();
+    }
+    let eigen = scatter.symmetric_eigen();
+    let major = if eigen.eigenvalues[0] >= eigen.eigenvalues[1] {
+        eigen.eigenvectors.column(0).into_owned()
+    } else {
+        eigen.eigenvectors.column(1).into_owned()
+    };
+    let principal = (view * major.x + side * major.y).normalize();
+    let centre = centroid + view * half.x.min(half.y) - up * half.z * 0.5;
+    // Each start's fit, scored by the median distance of all points (robust
+    // to a pin's points); near-ties, as a box's two 180° turns are, go to
+    // the orientation nearer `reference`.
+    let mut best: Option<(f64, f64, Registration)> = None;
+    for k in 0..4 {
+        let yaw = UnitQuaternion::from_axis_angle(
+            &nalgebra::Unit::new_normalize(up),
+            k as f64 * std::f64::consts::FRAC_PI_2,
+        );
+        // The box's y (long side) along the principal direction, z up.
+        let y = yaw * principal;
+        let x = y.cross(&up);
+        let rotation = UnitQuaternion::from_matrix(&Matrix3::from_columns(&[x, y, up]));
+        let start = Isometry3::from_parts(Translation3::from(centre), rotation);
+        if let Ok(fit) = register(points, half, &start) {
+            let score = median(&distances(points, half, &fit.camera_from_part));
+            let turn = fit.camera_from_part.rotation.angle_to(reference);
+            let better = match &best {
+                None => true,
+                Some((s, t, _)) => score < s - 0.05e-3 || (score < s + 0.05e-3 && turn < *t),
+            };
+            if better {
+                best = Some((score, turn, fit));
+            }
+        }
+    }
+    best.map(|(_, _, fit)| fit)
+        .ok_or(RegistrationError::Degenerate)
+}
+
+/// The pose's uncertainty by Monte Carlo: `samples` re-derivations of the
+/// cloud with drawn intrinsics and depth noise, each registered from
+/// `estimate`; the result is centred on `estimate` with the spread of the
+/// re-registrations as its covariance (camera frame).
+///
+/// ```
+/// use nalgebra::{Isometry3, Point3, Vector3};
+/// use rand::SeedableRng;
+/// use sigmatask::estimate::camera::{register, uncertainty, CameraModel};
+/// let half = Vector3::new(0.01, 0.025, 0.055);
+/// let truth = Isometry3::new(Vector3::new(0.0, 0.0, 0.7), Vector3::new(0.3, 0.2, 0.1));
+/// let mut points = Vec::new();
+/// for i in 0..10 { for j in 0..10 {
+///     let (a, b) = (i as f64 / 9.0 * 2.0 - 1.0, j as f64 / 9.0 * 2.0 - 1.0);
+///     for q in [Vector3::new(-half.x, a * half.y, b * half.z), Vector3::new(a * half.x, -half.y, b * half.z), Vector3::new(a * half.x, b * half.y, -half.z)] {
+///         points.push(truth * Point3::from(q));
+///     }
+/// }}
+/// let camera = CameraModel { focal: [1000.0; 2], principal: [640.0, 512.0], focal_sigma: [2.0; 2], principal_sigma: [1.0; 2], depth_sigma: 3e-4 };
+/// let fit = register(&points, &half, &truth).unwrap();
+/// let belief = uncertainty(&points, &half, &fit.camera_from_part, &camera, 50, &mut rand::rngs::StdRng::seed_from_u64(1)).unwrap();
+/// assert!(belief.cov_trans().trace().sqrt() > 1e-5); // a calibration error of 2 px moves the box
+/// ```
+pub fn uncertainty<R: Rng + ?Sized>(
+    points: &[Point3<f64>],
+    half: &Vector3<f64>,
+    estimate: &Isometry3<f64>,
+    camera: &CameraModel,
+    samples: usize,
+    rng: &mut R,
+) -> Result<PoseGaussian, RegistrationError> {
+    let samples = samples.max(2);
+    let (mut cov_rot, mut cov_trans) = (Matrix3::zeros(), Matrix3::zeros());
+    let mut used = 0usize;
+    for _ in 0..samples {
+        let mut normal = || rng.sample::<f64, _>(StandardNormal);
+        let focal = [
+            camera.focal[0] + camera.focal_sigma[0] * normal(),
+            camera.focal[1] + camera.focal_sigma[1] * normal(),
+        ];
+        let principal = [
+            camera.principal[0] + camera.principal_sigma[0] * normal(),
+            camera.principal[1] + camera.principal_sigma[1] * normal(),
+        ];
+        let cloud: Vec<Point3<f64>> = points
+            .iter()
+            .map(|p| {
+                // The pixel the point came from, and its depth.
+                let u = camera.focal[0] * p.x / p.z + camera.principal[0];
+                let v = camera.focal[1] * p.y / p.z + camera.principal[1];
+                let z = p.z + camera.depth_sigma * p.z * p.z * normal();
+                Point3::new(
+                    z * (u - principal[0]) / focal[0],
+                    z * (v - principal[1]) / focal[1],
+                    z,
+                )
+            })
+            .collect();
+        let Ok(fit) = register(&cloud, half, estimate) else {
+            continue;
+        };
+        let r = log(&(fit.camera_from_part.rotation * estimate.rotation.inverse()));
+        let t = fit.camera_from_part.translation.vector - estimate.translation.vector;
+        cov_rot += r * r.transpose();
+        cov_trans += t * t.transpose();
+        used += 1;
+    }
+    if used < 2 {
+        return Err(RegistrationError::Degenerate);
+    }
+    PoseGaussian::new(*estimate, cov_rot / used as f64, cov_trans / used as f64)
+        .map_err(|_| RegistrationError::Degenerate)
+}
