@@ -55,6 +55,13 @@ fn locate_uncertainty(bencher: Bencher, samples: usize) {
     };
     bencher.bench(|| {
         let mut rng = StdRng::seed_from_u64(1);
-        uncertainty(black_box(&points), &HALF, &truth, &camera, samples, &mut rng)
+        uncertainty(
+            black_box(&points),
+            &HALF,
+            &truth,
+            &camera,
+            samples,
+            &mut rng,
+        )
     });
 }

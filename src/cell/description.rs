@@ -137,6 +137,13 @@ pub struct ForceSensorDescription {
     pub max_torque_nm: f64,
     /// σ of the force noise (N).
     pub force_sigma_n: f64,
+    /// σ of the torque noise (N·m).
+    #[serde(default = "default_torque_sigma")]
+    pub torque_sigma_nm: f64,
+}
+
+fn default_torque_sigma() -> f64 {
+    0.5e-3
 }
 
 /// Safety limits, enforced by the executor and by the cell.
@@ -404,6 +411,7 @@ fn default_force_sensor() -> ForceSensorDescription {
         max_force_n: 65.0,
         max_torque_nm: 5.0,
         force_sigma_n: 0.025,
+        torque_sigma_nm: default_torque_sigma(),
     }
 }
 

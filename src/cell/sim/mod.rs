@@ -15,7 +15,8 @@
 //!   squeeze left it (no slip in the grasp, measured ≤ 1 µm in SIMULATION.md);
 //! - the wrist force sensor reads the force through the compliant joint
 //!   (the motors' law applied to the hand's displacement), tared at the start
-//!   of each contact motion, plus its noise; torque is not modelled (zero);
+//!   of each contact motion, plus its noise; the torque from the impulses
+//!   of the joint's locked rotations (half of them: see `wrist_torque`);
 //! - the camera reports pose estimates drawn from the covariance it reports
 //!   (in the camera frame: depth worse than lateral), and the camera's true
 //!   pose differs from the described one by a draw from the described
@@ -63,6 +64,8 @@ pub struct SimCell {
     idle: f64,
     /// The force-sensor bias removed by the last tare (tool frame, N).
     tare: Vector3<f64>,
+    /// The torque bias removed by the last tare (tool frame, N·m).
+    tare_torque: Vector3<f64>,
 }
 
 fn standard_normal(rng: &mut StdRng) -> Vector3<f64> {
@@ -111,6 +114,7 @@ impl SimCell {
             intrinsics: HashMap::new(),
             idle: 0.0,
             tare: Vector3::zeros(),
+            tare_torque: Vector3::zeros(),
         }
     }
 
@@ -167,7 +171,9 @@ impl SimCell {
             world.set_wrist_target(&wrist);
             world.step();
         }
-        self.tare = world.wrist_force();
+        let (force, torque) = (world.wrist_force(), world.wrist_torque());
+        self.tare = force;
+        self.tare_torque = torque;
         Ok(())
     }
 
@@ -176,9 +182,12 @@ impl SimCell {
         let tare = self.tare;
         let force = self.world()?.wrist_force() - tare;
         let noise = standard_normal(&mut self.rng) * sigma;
+        let torque = self.world()?.wrist_torque() - self.tare_torque;
+        let torque_noise =
+            standard_normal(&mut self.rng) * self.description.force_sensor.torque_sigma_nm;
         Ok(Wrench {
             force: force + noise,
-            torque: Vector3::zeros(),
+            torque: torque + torque_noise,
         })
     }
 

@@ -363,6 +363,21 @@ impl SimWorld {
         Vector3::new(fx, fy, fz)
     }
 
+    /// The torque the hand exerts on the wrist about the TCP, in the tool
+    /// frame (N·m): the impulses of the compliant joint's locked rotations,
+    /// which hold the last substep (× substeps / dt). Rapier constrains a
+    /// locked rotation through the vector part of its quaternion, whose rate
+    /// is half the angular velocity, so the impulse is twice the torque
+    /// (measured: exactly 2 for three levers, two time steps).
+    pub fn wrist_torque(&self) -> Vector3<f64> {
+        let Some(joint) = self.physics.impulse_joints.get(self.compliance) else {
+            return Vector3::zeros();
+        };
+        let p = &self.physics.integration_parameters;
+        let scale = p.num_solver_iterations as f64 / p.dt;
+        Vector3::new(joint.impulses[3], joint.impulses[4], joint.impulses[5]) * scale / 2.0
+    }
+
     /// Welds `part` to the hand where it is (the grasp holds without slip).
     pub fn weld(&mut self, part: &str) {
         let Some(body) = self.parts.get(part).map(|p| p.body) else {
@@ -839,5 +854,40 @@ mod tests {
             "{force}"
         );
         assert!(force.xy().norm() < 1e-3, "{force}");
+    }
+
+    #[test]
+    fn the_sensor_reads_the_torque_of_an_off_centre_load() {
+        for (dt, offset) in [
+            (0.002, Vector3::new(0.0, -0.02, 0.0)),
+            (0.001, Vector3::new(0.01, 0.0, 0.0)),
+            (0.002, Vector3::new(0.015, 0.01, 0.0)),
+        ] {
+            let s = SimDescription {
+                dt_s: dt,
+                ..settings()
+            };
+            let tool = top_grasp(Vector3::new(0.5, 0.0, 0.3), 0.0);
+            let mut world = SimWorld::new(&s, &tool);
+            world.add_part(
+                &block("w", false),
+                &Isometry3::translation(0.5 + offset.x, offset.y, 0.3),
+                &s,
+            );
+            world.weld("w");
+            for _ in 0..(4.0 / dt) as usize {
+                world.set_wrist_target(&tool);
+                world.step();
+            }
+            let weight = 0.02 * 0.05 * 0.11 * 2700.0 * 9.81;
+            // In the tool frame (x kept, y and z flipped) the lever is (ox, −oy, 0) and the load (0, 0, W).
+            let lever = Vector3::new(offset.x, -offset.y, 0.0);
+            let expected = lever.cross(&Vector3::new(0.0, 0.0, weight));
+            let torque = world.wrist_torque();
+            assert!(
+                (torque - expected).norm() < 0.02 * weight * 0.02,
+                "dt {dt}, lever {lever}: {torque} against {expected}"
+            );
+        }
     }
 }
