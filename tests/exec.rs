@@ -167,7 +167,7 @@ fn run_is_reproducible_from_its_seed() {
     // Compute times differ between runs; everything else is identical.
     let strip = |s: &str| -> String {
         s.lines()
-            .filter(|l| !l.contains("compute_time_s"))
+            .filter(|l| !l.contains("compute_time_s") && !l.contains("cell_wall_time_s"))
             .collect::<Vec<_>>()
             .join("\n")
     };

@@ -253,6 +253,9 @@ pub struct StepRecord {
     pub cell_time_s: f64,
     /// Wall time spent outside the cell: estimators and conversions (s).
     pub compute_time_s: f64,
+    /// Wall time spent inside the cell's calls (s): for a simulated cell,
+    /// what its cell time cost.
+    pub cell_wall_time_s: f64,
     /// Representation changes.
     pub conversions: Vec<String>,
     /// Approximations made.
@@ -415,6 +418,14 @@ impl Trace {
                 out.push_str(&format!("    ↳ not available: {what}\n"));
             }
             previous = Some(&step.parts);
+        }
+        let cell: f64 = self.steps.iter().map(|s| s.cell_time_s).sum();
+        let wall: f64 = self.steps.iter().map(|s| s.cell_wall_time_s).sum();
+        if cell > 0.0 && wall > 0.0 {
+            out.push_str(&format!(
+                "\ncell time {cell:.1} s in {wall:.2} s of wall time ({:.0}× real time)\n",
+                cell / wall
+            ));
         }
         if !self.expectations.is_empty() {
             out.push('\n');
