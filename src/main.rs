@@ -2,6 +2,29 @@
 
 #![forbid(unsafe_code)]
 
+/// Writes to standard output; a closed pipe (`sigmatask run … | head`)
+/// ends the program quietly with status 141 (128 + SIGPIPE, as a shell
+/// reports a program a broken pipe killed) instead of panicking.
+macro_rules! out {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        if write!(std::io::stdout(), $($t)*).is_err() {
+            std::process::exit(141);
+        }
+    }};
+}
+
+/// [`out!`] with a newline.
+macro_rules! outln {
+    () => { out!("\n") };
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        if writeln!(std::io::stdout(), $($t)*).is_err() {
+            std::process::exit(141);
+        }
+    }};
+}
+
 use clap::{Parser, Subcommand};
 use rayon::prelude::*;
 use sigmatask::diagnostic::{self, Diagnostic, Style};
@@ -186,7 +209,7 @@ fn prepare(file: &Path, cell: Option<&Path>) -> Result<Prepared, ExitCode> {
         diagnostics.extend(sigmatask::exec::preflight(task));
     }
     if diagnostics.iter().any(Diagnostic::is_error) {
-        print!(
+        out!(
             "{}",
             diagnostic::render(
                 &diagnostics,
@@ -247,7 +270,7 @@ fn run(
             return ExitCode::from(2);
         }
     };
-    print!("{}", trace.table());
+    out!("{}", trace.table());
     if let Some(path) = plot
         && let Err(code) = write_svg(path, sigmatask::plot::run_svg(&trace))
     {
@@ -264,9 +287,10 @@ fn run(
         RunOutcome::ExpectationFailed => "an expectation failed",
         RunOutcome::StepFailed => "a step failed",
     };
-    println!(
+    outln!(
         "\n{}: {verdict} (seed {seed}, cell {})",
-        trace.task, trace.cell
+        trace.task,
+        trace.cell
     );
     if trace.outcome == RunOutcome::Succeeded {
         ExitCode::SUCCESS
@@ -314,7 +338,7 @@ fn test(paths: &[PathBuf], runs: u64, seed: u64) -> ExitCode {
         let prepared = match prepare(file, None) {
             Ok(p) => p,
             Err(_) => {
-                println!("FAIL  {shown}  does not check or cannot run here");
+                outln!("FAIL  {shown}  does not check or cannot run here");
                 failed += 1;
                 continue;
             }
@@ -326,7 +350,7 @@ fn test(paths: &[PathBuf], runs: u64, seed: u64) -> ExitCode {
         let traces: Vec<Trace> = match traces.into_iter().collect() {
             Ok(t) => t,
             Err(message) => {
-                println!("FAIL  {shown}  {message}");
+                outln!("FAIL  {shown}  {message}");
                 failed += 1;
                 continue;
             }
@@ -340,7 +364,7 @@ fn test(paths: &[PathBuf], runs: u64, seed: u64) -> ExitCode {
                 .filter(|t| t.outcome == RunOutcome::Succeeded)
                 .count();
             let pass = ok as u64 == runs;
-            println!(
+            outln!(
                 "{}  {shown}  every step succeeds   {ok}/{runs} runs",
                 if pass { "PASS" } else { "FAIL" }
             );
@@ -357,7 +381,7 @@ fn test(paths: &[PathBuf], runs: u64, seed: u64) -> ExitCode {
                 .min_pass_rate
                 .map(|r| format!(" (needs {:.0}%)", r * 100.0))
                 .unwrap_or_default();
-            println!(
+            outln!(
                 "{}  {shown}:{}  {}   {held}/{runs} runs{rate}",
                 if pass { "PASS" } else { "FAIL" },
                 expectation.line,
@@ -366,7 +390,7 @@ fn test(paths: &[PathBuf], runs: u64, seed: u64) -> ExitCode {
             if pass { passed += 1 } else { failed += 1 }
         }
     }
-    println!("{passed} passed, {failed} failed");
+    outln!("{passed} passed, {failed} failed");
     if failed == 0 {
         ExitCode::SUCCESS
     } else {
@@ -389,11 +413,13 @@ fn calibrate(pairs: &Path, out: Option<&Path>) -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    println!(
+    outln!(
         "# hand-eye calibration from {} pairs ({} iterations, normalised cost {:.2})",
-        result.pairs, result.iterations, result.normalized_cost
+        result.pairs,
+        result.iterations,
+        result.normalized_cost
     );
-    print!("{}", result.toml());
+    out!("{}", result.toml());
     if let Some(path) = out {
         let json = serde_json::to_string_pretty(&result).unwrap_or_default();
         if let Err(error) = std::fs::write(path, json) {
@@ -454,8 +480,8 @@ fn campaign(args: &CampaignArgs<'_>) -> ExitCode {
             diagnostics.extend(sigmatask::exec::preflight(task));
         }
         if diagnostics.iter().any(Diagnostic::is_error) {
-            println!("variant {}:", variant.name);
-            print!(
+            outln!("variant {}:", variant.name);
+            out!(
                 "{}",
                 diagnostic::render(&diagnostics, &shown, &variant.source, style(), WIDTH)
             );
@@ -525,15 +551,15 @@ fn campaign(args: &CampaignArgs<'_>) -> ExitCode {
     {
         return code;
     }
-    println!(
+    outln!(
         "{shown}: {} trials per variant, seeds {}..{}",
         args.trials.max(1),
         args.seed,
         args.seed + args.trials.max(1) - 1
     );
-    print!("{}", sigmatask::campaign::table(&summaries));
+    out!("{}", sigmatask::campaign::table(&summaries));
     for r in records.iter().filter(|r| !r.succeeded) {
-        println!(
+        outln!(
             "failed: {} seed {}: {}",
             r.variant,
             r.seed,
@@ -562,7 +588,7 @@ fn check(files: &[PathBuf]) -> ExitCode {
         };
         let compiled = sigmatask::compile(&source, Some(file));
         let name = file.display().to_string();
-        print!(
+        out!(
             "{}",
             diagnostic::render(&compiled.diagnostics, &name, &source, style, width)
         );
@@ -575,7 +601,7 @@ fn check(files: &[PathBuf]) -> ExitCode {
     }
     let checked = files.len() - unreadable;
     let plural = |n: usize, word: &str| format!("{n} {word}{}", if n == 1 { "" } else { "s" });
-    println!(
+    outln!(
         "checked {}: {}, {}{}",
         plural(checked, "file"),
         plural(errors, "error"),

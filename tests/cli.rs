@@ -216,3 +216,19 @@ fn calibrate_reads_pairs_and_prints_lines_for_a_cell_file() {
     assert_eq!(code, 2);
     assert!(stderr.contains("pairs file"), "{stderr}");
 }
+
+#[test]
+fn a_closed_pipe_ends_the_output_without_a_panic() {
+    use std::process::Stdio;
+    let mut child = Command::new(env!("CARGO_BIN_EXE_sigmatask"))
+        .args(["check", "tests/data/check/err/0039_five_mistakes.task"])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("starts");
+    drop(child.stdout.take());
+    let output = child.wait_with_output().expect("ends");
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}
