@@ -6,6 +6,9 @@ use sigmatask::cell::description::PlacementDescription;
 use sigmatask::cell::{Cell, CellDescription, FeatureGeometry, GripOutcome, PartGeometry};
 use sigmatask::estimate::grasp::{SqueezeKind, SqueezeModel, planar_state};
 
+#[path = "common/runs.rs"]
+mod runs;
+
 fn down_at(x: f64, y: f64, z: f64) -> Isometry3<f64> {
     Isometry3::from_parts(
         Translation3::new(x, y, z),
@@ -121,21 +124,10 @@ fn grasped_beliefs_in_the_sim_are_honest() {
     // closing direction's σ shrinks by at least 80 %, and the truth (the
     // box's pose in the hand) lies in the posterior's 95 % region
     // (χ²₆ ≤ 12.59) in 90–98 % of runs, its NEES averaging near 6.
-    use rayon::prelude::*;
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/exec/grasp.task");
-    let source = std::fs::read_to_string(&path).expect("task");
-    let compiled = sigmatask::compile(&source, Some(&path));
-    let task = compiled.task.expect("checks");
-    let runs: Vec<(f64, f64, f64)> = (0..200u64)
-        .into_par_iter()
-        .map(|seed| {
-            let mut cell = sigmatask::cell::open(&compiled.cell, seed).expect("opens");
-            let config = sigmatask::exec::ExecConfig {
-                seed,
-                ..Default::default()
-            };
-            let trace =
-                sigmatask::exec::run(&task, &compiled.cell, &mut cell, &config).expect("runs");
+    let runs: Vec<(f64, f64, f64)> = runs::traces("tests/data/exec/grasp.task", None, 200)
+        .iter()
+        .map(|trace| {
+            let seed = trace.seed;
             assert!(
                 trace.steps[1].outcome.is_ok(),
                 "seed {seed}: {:?}",

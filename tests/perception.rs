@@ -1,25 +1,14 @@
 //! Perception in the simulated cell: the hand-eye calibration and the
 //! located beliefs through it are honest over 200 seeds.
 
-use rayon::prelude::*;
+#[path = "common/runs.rs"]
+mod runs;
 
 #[test]
 fn calibrated_and_located_beliefs_are_honest() {
-    let path =
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/exec/calibrate.task");
-    let source = std::fs::read_to_string(&path).expect("task");
-    let compiled = sigmatask::compile(&source, Some(&path));
-    let task = compiled.task.expect("checks");
-    let runs: Vec<(f64, f64)> = (0..200u64)
-        .into_par_iter()
-        .map(|seed| {
-            let mut cell = sigmatask::cell::open(&compiled.cell, seed).expect("opens");
-            let config = sigmatask::exec::ExecConfig {
-                seed,
-                ..Default::default()
-            };
-            let trace =
-                sigmatask::exec::run(&task, &compiled.cell, &mut cell, &config).expect("runs");
+    let runs: Vec<(f64, f64)> = runs::traces("tests/data/exec/calibrate.task", None, 200)
+        .iter()
+        .map(|trace| {
             let calibration = trace.steps[0].details["nees"]
                 .as_f64()
                 .expect("the sim knows the camera");
@@ -53,25 +42,10 @@ fn beliefs_registered_from_point_clouds_are_honest() {
     // registered to the cloud, the covariance by Monte Carlo over the
     // calibration (σ 2 px focal, 1.5 px principal point) and the depth
     // noise, composed with the hand-eye pose. 100 seeds, both parts.
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
-    let path = root.join("tasks/perception.task");
-    let source = std::fs::read_to_string(&path).expect("task");
-    let compiled = sigmatask::compile_in(
-        &source,
-        Some(&path),
-        Some(&root.join("tasks/cells/cloud.toml")),
-    );
-    let task = compiled.task.expect("checks");
-    let nees: Vec<f64> = (0..100u64)
-        .into_par_iter()
-        .flat_map_iter(|seed| {
-            let mut cell = sigmatask::cell::open(&compiled.cell, seed).expect("opens");
-            let config = sigmatask::exec::ExecConfig {
-                seed,
-                ..Default::default()
-            };
-            let trace =
-                sigmatask::exec::run(&task, &compiled.cell, &mut cell, &config).expect("runs");
+    let nees: Vec<f64> = runs::traces("tasks/perception.task", Some("tasks/cells/cloud.toml"), 100)
+        .iter()
+        .flat_map(|trace| {
+            let seed = trace.seed;
             assert!(trace.steps.iter().all(|s| s.outcome.is_ok()), "seed {seed}");
             [
                 trace.steps[0].parts["obj1"].nees.expect("truth"),

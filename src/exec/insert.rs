@@ -24,7 +24,6 @@ use super::steps::StepResult;
 use super::store::{CameraLink, PartBelief, Representation};
 use super::trace::{PoseRecord, StepOutcome};
 use super::{Context, ExecError};
-use crate::belief::PoseGaussian;
 use crate::cell::{
     CancelToken, CompliantPath, FeatureGeometry, FeatureShape, GuardedMove, GuardedOutcome,
     PathOutcome, StopCondition, StopReason,
@@ -33,9 +32,7 @@ use crate::check::{Insert, Spiral};
 use crate::search::pattern::lower_bound_length;
 use crate::search::region::coverage_region;
 use crate::search::{Ellipse, Pattern};
-use nalgebra::{
-    Isometry3, Matrix2, Matrix3, Point3, Translation3, Unit, UnitQuaternion, Vector2, Vector3,
-};
+use nalgebra::{Isometry3, Matrix2, Point3, Translation3, Unit, UnitQuaternion, Vector2, Vector3};
 use serde_json::json;
 
 /// Samples of the offset belief.
@@ -196,13 +193,7 @@ pub(super) fn insert(ctx: &mut Context<'_>, insert: &Insert) -> Result<StepResul
         Translation3::from(tool.translation.vector + (goal.coords - point_turned)),
         rotation,
     );
-    let robot = &ctx.description.robot;
-    let base_from_gripper = PoseGaussian::new(
-        contact_tool,
-        Matrix3::identity() * robot.orientation_sigma_rad.powi(2),
-        Matrix3::identity() * robot.position_sigma_m.powi(2),
-    )
-    .map_err(|e| ExecError::Description(format!("robot positioning uncertainty: {e}")))?;
+    let base_from_gripper = ctx.tool_belief(&contact_tool)?;
     let n = OFFSET_SAMPLES;
     let tools = base_from_gripper.sample(n, &mut ctx.rng);
     let (parts, cameras) = draws(&held, n, &mut ctx.rng);

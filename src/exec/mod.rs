@@ -167,6 +167,18 @@ impl Context<'_> {
 }
 
 impl Context<'_> {
+    /// Where the tool is when commanded to `tool`: the robot's positioning
+    /// uncertainty around it.
+    pub fn tool_belief(&self, tool: &nalgebra::Isometry3<f64>) -> Result<PoseGaussian, ExecError> {
+        let robot = &self.description.robot;
+        PoseGaussian::new(
+            *tool,
+            nalgebra::Matrix3::identity() * robot.orientation_sigma_rad.powi(2),
+            nalgebra::Matrix3::identity() * robot.position_sigma_m.powi(2),
+        )
+        .map_err(|e| ExecError::Description(format!("robot positioning uncertainty: {e}")))
+    }
+
     /// The camera's pose in the base with the cross-covariance a
     /// calibration left (none for the description's own pose).
     pub fn camera_full(&self, camera: &str) -> Result<CorrelatedPose, ExecError> {

@@ -206,13 +206,7 @@ pub(super) fn release(ctx: &mut Context<'_>, part: usize) -> Result<StepResult, 
     if let Err(error) = ctx.cell(|c| c.move_to(&retreat, speed)) {
         return Ok(result.fault(error));
     }
-    let robot = &ctx.description.robot;
-    let base_from_gripper = PoseGaussian::new(
-        tool,
-        Matrix3::identity() * robot.orientation_sigma_rad.powi(2),
-        Matrix3::identity() * robot.position_sigma_m.powi(2),
-    )
-    .map_err(|e| ExecError::Description(format!("robot positioning uncertainty: {e}")))?;
+    let base_from_gripper = ctx.tool_belief(&tool)?;
     let Some(held) = ctx.store.get(&name).cloned() else {
         return Err(ExecError::Internal(format!(
             "release of {name}, which has no belief"
@@ -228,7 +222,7 @@ pub(super) fn release(ctx: &mut Context<'_>, part: usize) -> Result<StepResult, 
         Representation::Gaussian(gripper_from_part) => {
             result.log.approximations.push(format!(
                 "{name}: first-order propagation through the tool pose (robot σ {:.2} mm)",
-                robot.position_sigma_m * 1e3
+                ctx.description.robot.position_sigma_m * 1e3
             ));
             Representation::Gaussian(base_from_gripper.compose(&gripper_from_part))
         }
@@ -420,13 +414,7 @@ pub(super) fn grasp(
     };
     // The prior in the gripper frame: each particle through its own draw of
     // the robot's positioning error.
-    let robot = &ctx.description.robot;
-    let base_from_gripper = PoseGaussian::new(
-        tool,
-        Matrix3::identity() * robot.orientation_sigma_rad.powi(2),
-        Matrix3::identity() * robot.position_sigma_m.powi(2),
-    )
-    .map_err(|e| ExecError::Description(format!("robot positioning uncertainty: {e}")))?;
+    let base_from_gripper = ctx.tool_belief(&tool)?;
     // A located belief is sampled through its camera: each particle with
     // its own draw of the camera's pose, kept, so that later steps can draw
     // other parts this camera located with the same camera error.

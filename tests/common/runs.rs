@@ -1,0 +1,29 @@
+//! Seeded runs of a task in its simulated cell, in parallel: the traces of
+//! seeds `0..n`, in seed order (each run its own world and seed, so the
+//! result does not depend on the thread count).
+
+use rayon::prelude::*;
+use sigmatask::exec::{ExecConfig, Trace};
+use std::path::Path;
+
+/// The traces of `task` (relative to the crate) over seeds `0..n`, in the
+/// task's own cell or in `cell` (relative to the crate).
+pub fn traces(task: &str, cell: Option<&str>, n: u64) -> Vec<Trace> {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let path = root.join(task);
+    let source = std::fs::read_to_string(&path).expect("task");
+    let cell_path = cell.map(|c| root.join(c));
+    let compiled = sigmatask::compile_in(&source, Some(&path), cell_path.as_deref());
+    let task = compiled.task.expect("checks");
+    (0..n)
+        .into_par_iter()
+        .map(|seed| {
+            let mut cell = sigmatask::cell::open(&compiled.cell, seed).expect("opens");
+            let config = ExecConfig {
+                seed,
+                ..Default::default()
+            };
+            sigmatask::exec::run(&task, &compiled.cell, &mut cell, &config).expect("runs")
+        })
+        .collect()
+}
