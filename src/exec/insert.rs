@@ -248,10 +248,10 @@ pub(super) fn insert(ctx: &mut Context<'_>, insert: &Insert) -> Result<StepResul
     // For the trace only: where the held feature truly is, relative to the
     // target's, at the planned contact pose (estimators never see it).
     let truth = ctx.cell.truth().and_then(|t| {
-        let a = t.part_in_base(&moving.name)?;
+        let held = t.part_in_gripper(&moving.name)?;
         let b = t.part_in_base(&target.name)?;
-        // The held part moves with the tool from where it is now.
-        let at_contact = contact_tool * tool.inverse() * a;
+        // The held part rides in the hand, which goes where it is sent.
+        let at_contact = contact_tool * held;
         let q = b.inverse() * (at_contact * Point3::from(moving_point));
         Some(Vector2::new(q.x - target_point.x, q.y - target_point.y))
     });
