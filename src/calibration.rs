@@ -23,6 +23,7 @@
 
 use crate::cell::description::PoseDescription;
 use crate::estimate::handeye::{self, HandEye, HandEyeNoise, Station};
+use crate::exec::trace::rows;
 use nalgebra::{Isometry3, Matrix3, Matrix4, Rotation3, Translation3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
@@ -125,10 +126,6 @@ pub struct CalibrationOutput {
     /// Weighted residual per degree of freedom: about 1 when the stated
     /// noise is right.
     pub normalized_cost: f64,
-}
-
-fn rows(m: &Matrix3<f64>) -> [[f64; 3]; 3] {
-    [0, 1, 2].map(|i| [0, 1, 2].map(|j| m[(i, j)]))
 }
 
 /// Reads a pairs file and calibrates.

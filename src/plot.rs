@@ -13,6 +13,22 @@ use crate::campaign::{Summary, TrialRecord};
 use crate::exec::{PartRecord, StepRecord, Trace};
 use plotters::prelude::*;
 
+/// Points of the ellipse with semi-axes `major`, `minor` (m) at `angle`
+/// around `centre` (mm), in mm.
+fn outline(centre: (f64, f64), major: f64, minor: f64, angle: f64) -> Vec<(f64, f64)> {
+    let (c, s) = (angle.cos(), angle.sin());
+    (0..=72)
+        .map(|i| {
+            let t = i as f64 * std::f64::consts::TAU / 72.0;
+            let (u, v) = (major * t.cos(), minor * t.sin());
+            (
+                centre.0 + (c * u - s * v) * 1e3,
+                centre.1 + (s * u + c * v) * 1e3,
+            )
+        })
+        .collect()
+}
+
 /// Points of the ellipse `xᵀ S⁻¹ x = k²` around `centre` (mm).
 fn ellipse(centre: (f64, f64), cov: &[[f64; 2]; 2], k: f64) -> Vec<(f64, f64)> {
     let (a, b, d) = (cov[0][0], cov[0][1], cov[1][1]);
@@ -20,17 +36,7 @@ fn ellipse(centre: (f64, f64), cov: &[[f64; 2]; 2], k: f64) -> Vec<(f64, f64)> {
     let spread = (((a - d) / 2.0).powi(2) + b * b).sqrt();
     let (l1, l2) = ((mean + spread).max(0.0), (mean - spread).max(0.0));
     let angle = 0.5 * (2.0 * b).atan2(a - d);
-    let (c, s) = (angle.cos(), angle.sin());
-    (0..=72)
-        .map(|i| {
-            let t = i as f64 * std::f64::consts::TAU / 72.0;
-            let (u, v) = (k * l1.sqrt() * t.cos(), k * l2.sqrt() * t.sin());
-            (
-                centre.0 + (c * u - s * v) * 1e3,
-                centre.1 + (s * u + c * v) * 1e3,
-            )
-        })
-        .collect()
+    outline(centre, k * l1.sqrt(), k * l2.sqrt(), angle)
 }
 
 /// A panel's contents, in mm relative to its centre.
@@ -109,17 +115,7 @@ fn search_panel(step: &StepRecord) -> Option<Panel> {
         region.get("minor_m")?.as_f64()?,
         region.get("angle_rad")?.as_f64()?,
     );
-    let (c, s) = (angle.cos(), angle.sin());
-    let outline: Vec<(f64, f64)> = (0..=72)
-        .map(|i| {
-            let t = i as f64 * std::f64::consts::TAU / 72.0;
-            let (u, v) = (major * t.cos(), minor * t.sin());
-            (
-                centre.0 + (c * u - s * v) * 1e3,
-                centre.1 + (s * u + c * v) * 1e3,
-            )
-        })
-        .collect();
+    let region_outline = outline(centre, major, minor, angle);
     let path: Vec<(f64, f64)> = d
         .get("path_m")?
         .as_array()?
@@ -134,7 +130,7 @@ fn search_panel(step: &StepRecord) -> Option<Panel> {
                 .and_then(|t| t.as_f64())
                 .map_or_else(|| "—".to_string(), |t| format!("{t:.1}"))
         ),
-        curves: vec![(outline, REGION), (path, BELIEF)],
+        curves: vec![(region_outline, REGION), (path, BELIEF)],
         dots: Vec::new(),
         marks: Vec::new(),
     };

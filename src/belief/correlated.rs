@@ -10,9 +10,9 @@
 
 use super::covariance::{sqrt_psd, symmetrized, validated};
 use super::particles::normal_vector;
-use super::so3::{exp, hat};
-use super::{BeliefError, PoseGaussian};
-use nalgebra::{Isometry3, Matrix3, Matrix6, Translation3, Vector3, Vector6};
+use super::so3::hat;
+use super::{BeliefError, PoseGaussian, left_perturbed};
+use nalgebra::{Isometry3, Matrix3, Matrix6, Vector3, Vector6};
 use rand::Rng;
 
 /// A pose with a full 6 × 6 covariance over `[δR; δt]`.
@@ -122,11 +122,10 @@ impl CorrelatedPose {
             .map(|_| {
                 let (a, b) = (normal_vector(rng), normal_vector(rng));
                 let e: Vector6<f64> = root * Vector6::new(a.x, a.y, a.z, b.x, b.y, b.z);
-                Isometry3::from_parts(
-                    Translation3::from(
-                        self.mean.translation.vector + Vector3::new(e[3], e[4], e[5]),
-                    ),
-                    exp(&Vector3::new(e[0], e[1], e[2])) * self.mean.rotation,
+                left_perturbed(
+                    &self.mean,
+                    &Vector3::new(e[0], e[1], e[2]),
+                    &Vector3::new(e[3], e[4], e[5]),
                 )
             })
             .collect()

@@ -30,7 +30,7 @@ pub use correlated::CorrelatedPose;
 pub use fit::{FitConfig, FitDiagnostics, FitReport, Fitted, MixtureComponent};
 pub use particles::{LogWeights, Particles, Update};
 pub use planar::{PlanarGaussian, PlanarParticles};
-pub use pose::{DroppedCrossCovariance, PoseGaussian};
+pub use pose::{DroppedCrossCovariance, PoseGaussian, left_perturbed};
 pub use se3::PoseGaussianSe3;
 
 use nalgebra::Vector3;

@@ -428,10 +428,7 @@ impl PoseGaussian {
 
     /// The pose `exp(ξ_R) R̄`, `t̄ + ξ_t` for a given perturbation.
     pub(crate) fn perturbed(&self, rot: &Vector3<f64>, trans: &Vector3<f64>) -> Isometry3<f64> {
-        Isometry3::from_parts(
-            Translation3::from(self.mean.translation.vector + trans),
-            exp(rot) * self.mean.rotation,
-        )
+        left_perturbed(&self.mean, rot, trans)
     }
 
     /// The mean rotation.
@@ -455,4 +452,25 @@ fn mahalanobis_pseudo(cov: &Matrix3<f64>, x: &Vector3<f64>) -> (f64, usize) {
         }
     }
     (total, rank)
+}
+
+/// `pose` moved by the left perturbation `(ξ_R, ξ_t)` of the belief
+/// convention: `exp(ξ_R) R`, `t + ξ_t`.
+///
+/// ```
+/// use nalgebra::{Isometry3, Vector3};
+/// use sigmatask::belief::left_perturbed;
+/// let p = left_perturbed(&Isometry3::identity(), &Vector3::z(), &Vector3::x());
+/// assert_eq!(p.translation.vector, Vector3::x());
+/// assert!((p.rotation.angle() - 1.0).abs() < 1e-12);
+/// ```
+pub fn left_perturbed(
+    pose: &Isometry3<f64>,
+    rot: &Vector3<f64>,
+    trans: &Vector3<f64>,
+) -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::from(pose.translation.vector + trans),
+        exp(rot) * pose.rotation,
+    )
 }

@@ -23,8 +23,8 @@
 //! registered again from the estimate; the spread of those estimates is the
 //! covariance of the pose.
 
-use crate::belief::PoseGaussian;
-use crate::belief::so3::{exp, hat, log};
+use crate::belief::so3::{hat, log};
+use crate::belief::{PoseGaussian, left_perturbed};
 use nalgebra::{
     Isometry3, Matrix3, Matrix6, Point3, Translation3, UnitQuaternion, Vector3, Vector6,
 };
@@ -102,9 +102,10 @@ fn nearest_face(q: &Vector3<f64>, half: &Vector3<f64>) -> (f64, Vector3<f64>) {
 }
 
 fn perturb(pose: &Isometry3<f64>, delta: &Vector6<f64>) -> Isometry3<f64> {
-    Isometry3::from_parts(
-        Translation3::from(pose.translation.vector + delta.fixed_rows::<3>(3)),
-        exp(&delta.fixed_rows::<3>(0).into_owned()) * pose.rotation,
+    left_perturbed(
+        pose,
+        &delta.fixed_rows::<3>(0).into_owned(),
+        &delta.fixed_rows::<3>(3).into_owned(),
     )
 }
 

@@ -24,8 +24,8 @@
 //!    Rotation and translation are estimated jointly; the result is the
 //!    decoupled Gaussian of the belief module (the 3 × 3 blocks of `Σ_X`).
 
-use crate::belief::so3::{exp, log};
-use crate::belief::{CorrelatedPose, PoseGaussian};
+use crate::belief::so3::log;
+use crate::belief::{CorrelatedPose, PoseGaussian, left_perturbed};
 use nalgebra::{
     Isometry3, Matrix3, Matrix6, SMatrix, SVector, Translation3, UnitQuaternion, Vector3, Vector6,
 };
@@ -94,9 +94,10 @@ pub struct HandEye {
 }
 
 fn perturb(pose: &Isometry3<f64>, e: &[f64]) -> Isometry3<f64> {
-    Isometry3::from_parts(
-        Translation3::from(pose.translation.vector + Vector3::new(e[3], e[4], e[5])),
-        exp(&Vector3::new(e[0], e[1], e[2])) * pose.rotation,
+    left_perturbed(
+        pose,
+        &Vector3::new(e[0], e[1], e[2]),
+        &Vector3::new(e[3], e[4], e[5]),
     )
 }
 

@@ -359,10 +359,7 @@ pub(super) fn insert(ctx: &mut Context<'_>, insert: &Insert) -> Result<StepResul
     }
 
     // 4. Motion: lift clear, over, down to the start of the approach.
-    let free = ctx
-        .config
-        .free_speed_m_s
-        .min(ctx.description.limits.max_speed_m_s);
+    let free = ctx.free_speed();
     let lowest_held = held_mean.translation.z - moving.size.norm() / 2.0;
     let highest_target = target_mean.translation.z
         + target.size.norm() / 2.0

@@ -167,6 +167,13 @@ impl Context<'_> {
 }
 
 impl Context<'_> {
+    /// The speed of free motions: the configured one within the cell's limit.
+    pub fn free_speed(&self) -> f64 {
+        self.config
+            .free_speed_m_s
+            .min(self.description.limits.max_speed_m_s)
+    }
+
     /// Where the tool is when commanded to `tool`: the robot's positioning
     /// uncertainty around it.
     pub fn tool_belief(&self, tool: &nalgebra::Isometry3<f64>) -> Result<PoseGaussian, ExecError> {

@@ -199,10 +199,7 @@ pub(super) fn release(ctx: &mut Context<'_>, part: usize) -> Result<StepResult, 
         Translation3::from(tool.translation.vector + nalgebra::Vector3::z() * ctx.config.retreat_m),
         tool.rotation,
     );
-    let speed = ctx
-        .config
-        .free_speed_m_s
-        .min(ctx.description.limits.max_speed_m_s);
+    let speed = ctx.free_speed();
     if let Err(error) = ctx.cell(|c| c.move_to(&retreat, speed)) {
         return Ok(result.fault(error));
     }
@@ -391,10 +388,7 @@ pub(super) fn grasp(
         tool.rotation,
     );
     let opening = gripper.max_opening_m;
-    let free = ctx
-        .config
-        .free_speed_m_s
-        .min(ctx.description.limits.max_speed_m_s);
+    let free = ctx.free_speed();
     if let Err(error) = ctx.cell(|c| c.open_gripper(opening)) {
         return Ok(result.fault(error));
     }

@@ -96,7 +96,8 @@ pub struct PartRecord {
 /// Particles shown in a trace, at most.
 const SHOWN_PARTICLES: usize = 200;
 
-fn rows(m: &Matrix3<f64>) -> [[f64; 3]; 3] {
+/// A 3 × 3 matrix as rows, for JSON.
+pub(crate) fn rows(m: &Matrix3<f64>) -> [[f64; 3]; 3] {
     [
         [m[(0, 0)], m[(0, 1)], m[(0, 2)]],
         [m[(1, 0)], m[(1, 1)], m[(1, 2)]],
