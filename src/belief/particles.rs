@@ -17,6 +17,13 @@ pub(crate) fn normal_vector<R: Rng + ?Sized>(rng: &mut R) -> Vector3<f64> {
     )
 }
 
+/// A standard normal 6-vector.
+pub(crate) fn normal_vector6<R: Rng + ?Sized>(rng: &mut R) -> nalgebra::Vector6<f64> {
+    let a = normal_vector(rng);
+    let b = normal_vector(rng);
+    nalgebra::Vector6::new(a.x, a.y, a.z, b.x, b.y, b.z)
+}
+
 /// Log-weights kept normalised: `log Σ exp(wᵢ) = 0`.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct LogWeights {

@@ -83,6 +83,86 @@ pub struct RobotDescription {
     /// σ of the orientation error of the tool, each axis (rad).
     #[serde(default)]
     pub orientation_sigma_rad: f64,
+    /// σ of the position the robot reports where a guarded move stopped
+    /// (m): its repeatability, each axis. A touch reads it.
+    #[serde(default = "default_repeatability")]
+    pub repeatability_m: f64,
+}
+
+fn default_repeatability() -> f64 {
+    1e-5
+}
+
+/// The touch probe: a ball-tipped stylus the end-effector carries along
+/// its z axis, deployed for `touch localize`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProbeDescription {
+    /// The tip ball's radius (m).
+    #[serde(default = "default_tip_radius")]
+    pub tip_radius_m: f64,
+    /// The tip centre's distance from the TCP along the tool's z (m).
+    #[serde(default = "default_tip_offset")]
+    pub tip_offset_m: f64,
+    /// How far the tip centre reaches below the hand's lowest point (m).
+    #[serde(default = "default_reach")]
+    pub reach_m: f64,
+    /// σ of a touch's position along the surface normal, everything
+    /// included (repeatability, detection, the part's form error) (m).
+    #[serde(default = "default_touch_sigma")]
+    pub position_sigma_m: f64,
+    /// σ of the contact normal read from the force's direction (rad).
+    #[serde(default = "default_normal_sigma")]
+    pub normal_sigma_rad: f64,
+    /// The force rise that is a contact (N).
+    #[serde(default = "default_trigger")]
+    pub trigger_force_n: f64,
+    /// Approach speed (m/s).
+    #[serde(default = "default_touch_speed")]
+    pub speed_m_s: f64,
+    /// Friction between the tip and a part (the sim's physics).
+    #[serde(default = "default_tip_friction")]
+    pub tip_friction: f64,
+}
+
+fn default_tip_radius() -> f64 {
+    0.003
+}
+fn default_tip_offset() -> f64 {
+    0.13
+}
+fn default_reach() -> f64 {
+    0.12
+}
+fn default_touch_sigma() -> f64 {
+    12e-6
+}
+fn default_normal_sigma() -> f64 {
+    0.1
+}
+fn default_trigger() -> f64 {
+    0.4
+}
+fn default_touch_speed() -> f64 {
+    0.005
+}
+fn default_tip_friction() -> f64 {
+    0.1
+}
+
+impl Default for ProbeDescription {
+    fn default() -> ProbeDescription {
+        ProbeDescription {
+            tip_radius_m: default_tip_radius(),
+            tip_offset_m: default_tip_offset(),
+            reach_m: default_reach(),
+            position_sigma_m: default_touch_sigma(),
+            normal_sigma_rad: default_normal_sigma(),
+            trigger_force_n: default_trigger(),
+            speed_m_s: default_touch_speed(),
+            tip_friction: default_tip_friction(),
+        }
+    }
 }
 
 /// The parallel-jaw gripper.
@@ -390,6 +470,9 @@ pub struct CellDescription {
     /// How the cell's compliant search behaves.
     #[serde(default)]
     pub search: SearchDescription,
+    /// The touch probe.
+    #[serde(default)]
+    pub probe: ProbeDescription,
     /// Physics settings, for a simulated cell.
     #[serde(default)]
     pub sim: SimDescription,
@@ -402,6 +485,7 @@ fn default_robot() -> RobotDescription {
     RobotDescription {
         position_sigma_m: 0.3e-3,
         orientation_sigma_rad: 0.0,
+        repeatability_m: default_repeatability(),
     }
 }
 
@@ -483,6 +567,7 @@ impl CellDescription {
                 limits: default_limits(),
                 cameras: Vec::new(),
                 search: SearchDescription::default(),
+                probe: ProbeDescription::default(),
                 sim: SimDescription::default(),
                 placements: Vec::new(),
             }

@@ -125,6 +125,11 @@ impl<C: Cell> Cell for FaultInjector<C> {
         self.inner.close_gripper(speed, force)
     }
 
+    fn deploy_probe(&mut self, deployed: bool) -> Result<(), CellError> {
+        self.check(CallKind::DeployProbe)?;
+        self.inner.deploy_probe(deployed)
+    }
+
     fn truth(&self) -> Option<&dyn GroundTruth> {
         self.inner.truth()
     }

@@ -402,6 +402,8 @@ pub enum CallKind {
     OpenGripper,
     /// [`Cell::close_gripper`]
     CloseGripper,
+    /// [`Cell::deploy_probe`]
+    DeployProbe,
 }
 
 /// The cell's ground truth, where it knows it (simulation). Only the trace
@@ -470,6 +472,15 @@ pub trait Cell {
     /// Closes the fingers at `speed` (m/s) until they hold with `force` (N).
     fn close_gripper(&mut self, speed: f64, force: f64) -> Result<GripOutcome, CellError>;
 
+    /// Deploys the touch probe (`true`) or stows it. While deployed, the
+    /// probe's tip (see the description's `[probe]`) is what a guarded
+    /// move touches with. A cell without a probe says `NotSupported`.
+    fn deploy_probe(&mut self, _deployed: bool) -> Result<(), CellError> {
+        Err(CellError::NotSupported {
+            capability: "a touch probe".to_string(),
+        })
+    }
+
     /// The ground truth, where the cell knows it.
     fn truth(&self) -> Option<&dyn GroundTruth> {
         None
@@ -534,6 +545,10 @@ impl<C: Cell + ?Sized> Cell for Box<C> {
 
     fn close_gripper(&mut self, speed: f64, force: f64) -> Result<GripOutcome, CellError> {
         (**self).close_gripper(speed, force)
+    }
+
+    fn deploy_probe(&mut self, deployed: bool) -> Result<(), CellError> {
+        (**self).deploy_probe(deployed)
     }
 
     fn truth(&self) -> Option<&dyn GroundTruth> {

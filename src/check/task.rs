@@ -195,7 +195,7 @@ pub enum StepKind {
         part: PartId,
         /// Number of touches.
         touches: usize,
-        /// Particles per neighbourhood of the Scaling Series' final cover.
+        /// Particles of the posterior the Scaling Series returns.
         particles: usize,
     },
     /// `insert …`

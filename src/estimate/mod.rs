@@ -6,8 +6,11 @@
 //!   and the particle filter weighted by the measured finger width.
 //! - [`camera`]: a part's pose from a point cloud (point-to-plane
 //!   registration of its box) with Monte Carlo uncertainty.
+//! - [`touch`]: a part's pose from probe contacts (proximity model,
+//!   Scaling Series) and the planning of the touches.
 //! - [`handeye`]: `A X = X B` for a fixed camera, with the covariance of `X`.
 
 pub mod camera;
 pub mod grasp;
 pub mod handeye;
+pub mod touch;

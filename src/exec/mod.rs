@@ -13,6 +13,7 @@
 mod expect;
 mod insert;
 mod steps;
+mod touch;
 pub mod store;
 pub mod trace;
 
@@ -69,8 +70,8 @@ pub fn unavailable_reason(kind: &StepKind) -> Option<&'static str> {
         StepKind::Locate { .. }
         | StepKind::Release { .. }
         | StepKind::Grasp { .. }
-        | StepKind::Calibrate { .. } => None,
-        StepKind::Touch { .. } => Some("touch localization (Scaling Series)"),
+        | StepKind::Calibrate { .. }
+        | StepKind::Touch { .. } => None,
         StepKind::Insert(insert) if insert.pairs.len() > 1 => {
             Some("the second pin's rotation search (pins=2)")
         }
@@ -291,10 +292,11 @@ pub fn run(
                 force,
                 sigma_width,
             } => steps::grasp(&mut ctx, *part, *particles, *force, *sigma_width)?,
-            StepKind::Touch { part, .. } => steps::not_available(
-                subjects_of(&[*part]),
-                unavailable_reason(&step.kind).unwrap_or("this step"),
-            ),
+            StepKind::Touch {
+                part,
+                touches,
+                particles,
+            } => touch::touch(&mut ctx, *part, *touches, *particles)?,
             StepKind::Insert(insert) if insert.pairs.len() > 1 => steps::not_available(
                 subjects_of(&[insert.moving, insert.target]),
                 unavailable_reason(&step.kind).unwrap_or("this step"),

@@ -201,6 +201,17 @@ impl SimCell {
         Ok((pose, description))
     }
 
+    /// The pose the robot reports for the hand at `hand`: off by its
+    /// repeatability.
+    fn reported(&mut self, hand: &Isometry3<f64>) -> Isometry3<f64> {
+        let sigma = self.description.robot.repeatability_m;
+        let error = standard_normal(&mut self.rng) * sigma;
+        Isometry3::from_parts(
+            Translation3::from(hand.translation.vector + error),
+            hand.rotation,
+        )
+    }
+
     fn dt(&self) -> f64 {
         self.description.sim.dt_s
     }
@@ -533,8 +544,9 @@ impl Cell for SimCell {
             // The resisting force along the motion, in the base frame.
             let resisting = -(hand.rotation * wrench.force).dot(&direction);
             if resisting > threshold {
+                let reported = self.reported(&hand);
                 return Ok(GuardedOutcome::Contact {
-                    base_from_tool: hand,
+                    base_from_tool: reported,
                     wrench,
                     travelled,
                 });
@@ -548,7 +560,7 @@ impl Cell for SimCell {
         }
         let hand = self.world()?.hand_pose();
         Ok(GuardedOutcome::NoContact {
-            base_from_tool: hand,
+            base_from_tool: self.reported(&hand),
         })
     }
 
@@ -719,6 +731,17 @@ impl Cell for SimCell {
             }
             None => Ok(GripOutcome::Empty { width: measured }),
         }
+    }
+
+    fn deploy_probe(&mut self, deployed: bool) -> Result<(), CellError> {
+        let probe = self.description.probe.clone();
+        self.world()?.set_probe(
+            deployed,
+            probe.tip_radius_m,
+            probe.tip_offset_m,
+            probe.tip_friction,
+        );
+        Ok(())
     }
 
     fn truth(&self) -> Option<&dyn GroundTruth> {

@@ -70,6 +70,8 @@ pub struct SimWorld {
     pub compliance: ImpulseJointHandle,
     pub pad_joints: [ImpulseJointHandle; 2],
     pub weld: Option<(String, ImpulseJointHandle)>,
+    /// The touch probe's tip, a ball on the hand, disabled when stowed.
+    pub probe: Option<ColliderHandle>,
     pub z_mode: ZMode,
     pub time: f64,
     lateral_stiffness: f64,
@@ -201,6 +203,7 @@ impl SimWorld {
             compliance,
             pad_joints: [pad_joints[0], pad_joints[1]],
             weld: None,
+            probe: None,
             z_mode: ZMode::Stiff,
             time: 0.0,
             lateral_stiffness: settings.wrist_lateral_stiffness_n_m,
@@ -209,6 +212,31 @@ impl SimWorld {
         // Held open until told otherwise.
         world.drive_pads(-0.05, 40.0);
         world
+    }
+
+    /// Deploys the touch probe: a ball of `radius` at `offset` along the
+    /// tool's z, with `friction` (built on first use). Stowed, it collides
+    /// with nothing.
+    pub fn set_probe(&mut self, deployed: bool, radius: f64, offset: f64, friction: f64) {
+        let handle = match self.probe {
+            Some(handle) => handle,
+            None => {
+                let collider = surface(ColliderBuilder::ball(radius), friction)
+                    .translation(Vector::new(0.0, 0.0, offset))
+                    .density(0.0)
+                    .build();
+                let handle = self.physics.colliders.insert_with_parent(
+                    collider,
+                    self.hand,
+                    &mut self.physics.bodies,
+                );
+                self.probe = Some(handle);
+                handle
+            }
+        };
+        if let Some(collider) = self.physics.colliders.get_mut(handle) {
+            collider.set_enabled(deployed);
+        }
     }
 
     /// Adds a part standing at `pose` (its frame at the box centre).

@@ -1,0 +1,347 @@
+//! `touch localize PART`: the probe touches the part's faces where the
+//! planner says each touch tells the most, every touch planned from what the
+//! earlier ones showed, and the Scaling Series turns the contacts into the
+//! part's pose (`estimate::touch`).
+//!
+//! Motions: the tool points down and carries the probe's tip below the
+//! pads. Between touches the tip rises to a safe height above every part
+//! believed in the base, travels there, and descends outside the next
+//! face; the touch itself is a guarded move along the face's believed
+//! normal at the probe's speed, stopping on the trigger force.
+
+use super::steps::StepResult;
+use super::store::{Frame, PartBelief, Representation};
+use super::trace::StepOutcome;
+use super::{Context, ExecError};
+use crate::belief::{CorrelatedPose, so3};
+use crate::cell::{FeatureShape, GuardedMove, GuardedOutcome, StopCondition};
+use crate::estimate::touch::{
+    FACE_NAMES, Keepout, ProximityModel, ScalingSeries, TouchReading, TouchSession, TouchSetting,
+    localize,
+};
+use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3, Vector6};
+use serde_json::json;
+use std::time::Instant;
+
+/// The table's top in the base frame (m).
+const TABLE_Z: f64 = 0.0;
+/// Height of the tip above the highest part between touches (m).
+const SAFE_CLEARANCE: f64 = 0.02;
+/// Free travel before the expected contact, beyond 3σ (m).
+const TOUCH_CLEARANCE: f64 = 0.003;
+/// A reading this many σ from the model is a wrong contact.
+const OUTLIER_SIGMAS: f64 = 4.0;
+
+/// The tool pointing down, as it touches.
+fn down() -> UnitQuaternion<f64> {
+    UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)
+}
+
+pub(super) fn touch(
+    ctx: &mut Context<'_>,
+    part: usize,
+    touches: usize,
+    particles: usize,
+) -> Result<StepResult, ExecError> {
+    let geometry = ctx.geometry[part].clone();
+    let name = geometry.name.clone();
+    let mut result = StepResult::new(vec![name.clone()]);
+    let fit = ctx.config.fit.clone();
+    let Some((frame, located)) = ctx.store.as_gaussian(&name, &fit, &mut result.log) else {
+        return Err(ExecError::Internal(format!(
+            "touch localize of {name}, which has no belief"
+        )));
+    };
+    if frame != Frame::Base {
+        return Err(ExecError::Internal(format!(
+            "touch localize of {name}, which is held"
+        )));
+    }
+    let probe = ctx.description.probe.clone();
+    let model = ProximityModel {
+        half_extents: geometry.size / 2.0,
+        tip_radius: probe.tip_radius_m,
+        sigma_position: probe.position_sigma_m,
+        sigma_normal: probe.normal_sigma_rad,
+        outlier_distance: OUTLIER_SIGMAS,
+    };
+    let half = geometry.size / 2.0;
+    let keepouts = geometry
+        .features
+        .iter()
+        .filter_map(|f| {
+            let face = if (f.position.z - half.z).abs() < 1e-6 {
+                4
+            } else if (f.position.z + half.z).abs() < 1e-6 {
+                5
+            } else {
+                return None;
+            };
+            // A pin stands out of the face; a hole's mouth is no face.
+            Some(Keepout {
+                face,
+                centre: Point3::from(f.position),
+                radius: f.radius + 1e-3,
+                solid: f.shape == FeatureShape::Pin,
+            })
+        })
+        .collect();
+    let setting = TouchSetting {
+        model,
+        keepouts,
+        table_z: TABLE_Z,
+        reach: probe.reach_m,
+        clearance: TOUCH_CLEARANCE,
+        stand_out: geometry
+            .features
+            .iter()
+            .filter(|f| f.shape == FeatureShape::Pin && f.position.z > 0.0)
+            .map(|f| f.length)
+            .fold(0.0, f64::max),
+    };
+    let prior = CorrelatedPose::from_decoupled(&located);
+    let safe_z = safe_height(ctx, &prior, &geometry.size) + SAFE_CLEARANCE;
+    let offset = probe.tip_offset_m;
+    // The tool pose that puts the tip's centre at `tip`.
+    let tool_at = |tip: &Point3<f64>| {
+        Isometry3::from_parts(
+            Translation3::from(tip.coords + Vector3::z() * offset),
+            down(),
+        )
+    };
+    let free = ctx.free_speed();
+    let speed = probe.speed_m_s.min(ctx.description.limits.max_speed_m_s);
+
+    if let Err(error) = ctx.cell(|c| c.deploy_probe(true)) {
+        return Ok(result.fault(error));
+    }
+    let mut session = TouchSession::new(prior.clone(), setting, touches);
+    let mut records = Vec::new();
+    let mut tip: Option<Point3<f64>> = None;
+    while let Some(plan) = session.next_plan() {
+        // Up, over, down to the start of the touch.
+        let mut waypoints = Vec::new();
+        if let Some(at) = tip {
+            waypoints.push(Point3::new(at.x, at.y, safe_z.max(at.z)));
+        }
+        waypoints.push(Point3::new(plan.start.x, plan.start.y, safe_z.max(plan.start.z)));
+        waypoints.push(plan.start);
+        for w in &waypoints {
+            let target = tool_at(w);
+            if let Err(error) = ctx.cell(|c| c.move_to(&target, free)) {
+                return Ok(stowed(ctx, result, error, &records));
+            }
+        }
+        let motion = GuardedMove {
+            direction: plan.direction,
+            travel: plan.travel,
+            speed,
+            stop: StopCondition::Any(vec![
+                StopCondition::ForceAbove {
+                    newtons: probe.trigger_force_n,
+                },
+                StopCondition::Timeout {
+                    seconds: plan.travel / speed + 2.0,
+                },
+            ]),
+        };
+        let outcome = match ctx.cell(|c| c.guarded_move(&motion)) {
+            Ok(o) => o,
+            Err(error) => {
+                return Ok(stowed(ctx, result, error, &records));
+            }
+        };
+        let reading = match outcome {
+            GuardedOutcome::Contact {
+                base_from_tool,
+                wrench,
+                ..
+            } => {
+                let centre = base_from_tool * Point3::new(0.0, 0.0, offset);
+                let force = base_from_tool.rotation * wrench.force;
+                let normal = if force.norm() > 1e-9 {
+                    Unit::new_normalize(force)
+                } else {
+                    -plan.direction
+                };
+                TouchReading::Contact { centre, normal }
+            }
+            GuardedOutcome::NoContact { .. } => TouchReading::Miss {
+                from: plan.start,
+                to: plan.start + plan.direction.into_inner() * plan.travel,
+            },
+        };
+        session.record(plan, reading);
+        records.push(json!({
+            "face": FACE_NAMES[plan.face],
+            "point_in_part_m": plan.point_in_part.coords.as_slice(),
+            "start_m": plan.start.coords.as_slice(),
+            "direction": plan.direction.as_slice(),
+            "travel_m": plan.travel,
+            "reading": reading,
+            "innovation_sigmas": session.innovations().last().copied().flatten(),
+        }));
+        // Back off along the approach before moving on.
+        let back = tool_at(&plan.start);
+        if let Err(error) = ctx.cell(|c| c.move_to(&back, free)) {
+            return Ok(stowed(ctx, result, error, &records));
+        }
+        tip = Some(plan.start);
+    }
+    if let Some(at) = tip {
+        let up = tool_at(&Point3::new(at.x, at.y, safe_z.max(at.z)));
+        if let Err(error) = ctx.cell(|c| c.move_to(&up, free)) {
+            return Ok(stowed(ctx, result, error, &records));
+        }
+    }
+    if let Err(error) = ctx.cell(|c| c.deploy_probe(false)) {
+        return Ok(result.fault(error));
+    }
+
+    let readings = session.readings().to_vec();
+    let contacts = readings
+        .iter()
+        .filter(|r| matches!(r, TouchReading::Contact { .. }))
+        .count();
+    if readings.is_empty() {
+        result.outcome = StepOutcome::MeasurementInconsistent {
+            detail: format!(
+                "no touch of `{name}` is safe under its belief: its faces are too small for its uncertainty, or out of the probe's reach ({:.0} mm below the hand)",
+                probe.reach_m * 1e3
+            ),
+        };
+        return Ok(result);
+    }
+    if contacts == 0 {
+        result.outcome = StepOutcome::MeasurementInconsistent {
+            detail: format!(
+                "none of {} touches found `{name}` within its travel (the belief puts its faces there to 3σ)",
+                readings.len()
+            ),
+        };
+        result.details = json!({ "touches": records });
+        return Ok(result);
+    }
+    let series = ScalingSeries {
+        posterior_particles: particles,
+        ..ScalingSeries::default()
+    };
+    let started = Instant::now();
+    let estimate = match localize(&prior, &readings, &model, &series, &mut ctx.rng) {
+        Ok(e) => e,
+        Err(error) => {
+            result.outcome = StepOutcome::MeasurementInconsistent {
+                detail: format!("the touches of `{name}` give no estimate: {error}"),
+            };
+            result.details = json!({ "touches": records });
+            return Ok(result);
+        }
+    };
+    let compute_s = started.elapsed().as_secs_f64();
+    for (i, (record, fit)) in records.iter_mut().zip(&estimate.readings).enumerate() {
+        record["distance_sigmas"] = json!(fit.distance_sigmas);
+        record["outlier"] = json!(fit.outlier);
+        if fit.outlier {
+            result.log.approximations.push(format!(
+                "{name}: touch {} is {:.1}σ from the estimate: judged a wrong contact and outweighed",
+                i + 1,
+                fit.distance_sigmas
+            ));
+        }
+    }
+    if estimate.other_mode_mass > 0.05 {
+        result.log.approximations.push(format!(
+            "{name}: another pose explains the touches ({:.0} % of the series' mass beyond 5σ); the belief keeps the most likely",
+            estimate.other_mode_mass * 100.0
+        ));
+    }
+    let sd = |i: usize| estimate.gaussian.cov()[(i, i)].sqrt();
+    let mut details = json!({
+        "touches": records,
+        "contacts": contacts,
+        "misses": readings.len() - contacts,
+        "stages": estimate.stages,
+        "evaluations": estimate.evaluations,
+        "effective_sample_size": estimate.effective_sample_size,
+        "other_mode_mass": estimate.other_mode_mass,
+        "compute_s": compute_s,
+        "sigma_rot_rad": [sd(0), sd(1), sd(2)],
+        "sigma_trans_m": [sd(3), sd(4), sd(5)],
+    });
+    if let Some(truth) = ctx.cell.truth().and_then(|t| t.part_in_base(&name)) {
+        let mean = estimate.gaussian.mean();
+        let rot = so3::log(&(truth.rotation * mean.rotation.inverse()));
+        let trans = truth.translation.vector - mean.translation.vector;
+        let d = Vector6::new(rot.x, rot.y, rot.z, trans.x, trans.y, trans.z);
+        let nees = estimate
+            .gaussian
+            .cov()
+            .try_inverse()
+            .map(|inv| (d.transpose() * inv * d)[0]);
+        details["true_error_m"] = json!(trans.norm());
+        details["true_error_rad"] = json!(rot.norm());
+        details["true_nees"] = json!(nees);
+    }
+    result.details = details;
+    ctx.store.set(
+        &name,
+        PartBelief::new(Frame::Base, Representation::Particles(estimate.particles)),
+    );
+    Ok(result)
+}
+
+/// A fault mid-touch: the probe stowed if the cell still can, the touches
+/// so far in the trace.
+fn stowed(
+    ctx: &mut Context<'_>,
+    mut result: StepResult,
+    error: crate::cell::CellError,
+    records: &[serde_json::Value],
+) -> StepResult {
+    let _ = ctx.cell(|c| c.deploy_probe(false));
+    result.details = json!({ "touches": records });
+    result.fault(error)
+}
+
+/// The highest point (base z) of any part believed in the base, at 3σ.
+fn safe_height(ctx: &Context<'_>, prior: &CorrelatedPose, size: &Vector3<f64>) -> f64 {
+    let top = |mean: &Isometry3<f64>, size: &Vector3<f64>, sigma_z: f64| {
+        let h = size / 2.0;
+        (0..8)
+            .map(|i| {
+                let corner = Vector3::new(
+                    if i & 1 == 0 { h.x } else { -h.x },
+                    if i & 2 == 0 { h.y } else { -h.y },
+                    if i & 4 == 0 { h.z } else { -h.z },
+                );
+                (mean * Point3::from(corner)).z
+            })
+            .fold(f64::NEG_INFINITY, f64::max)
+            + 3.0 * sigma_z
+    };
+    let mut highest = top(prior.mean(), size, prior.cov()[(5, 5)].sqrt() + 1e-3);
+    for (other, belief) in ctx.store.iter() {
+        if belief.frame != Frame::Base {
+            continue;
+        }
+        let Some(g) = ctx.geometry.iter().find(|g| &g.name == other) else {
+            continue;
+        };
+        let (mean, sz) = match &belief.representation {
+            Representation::Gaussian(gauss) => (*gauss.mean(), gauss.cov_trans()[(2, 2)].sqrt()),
+            Representation::Particles(p) => match p.fit_gaussian() {
+                Ok(gauss) => (*gauss.mean(), gauss.cov_trans()[(2, 2)].sqrt()),
+                Err(_) => continue,
+            },
+        };
+        // Pins stand above the box.
+        let pins = g
+            .features
+            .iter()
+            .filter(|f| f.shape == FeatureShape::Pin)
+            .map(|f| f.length)
+            .fold(0.0, f64::max);
+        highest = highest.max(top(&mean, &g.size, sz + 1e-3) + pins);
+    }
+    highest
+}

@@ -1,0 +1,305 @@
+//! Touch localization against synthetic touches of a known box: the
+//! planner's touches, read from the true pose with the model's noise, and
+//! the Scaling Series' posterior judged against the truth (accuracy, NEES
+//! of the full 6 × 6 covariance, robustness to a wrong contact).
+
+use nalgebra::{Isometry3, Matrix6, Point3, Translation3, Unit, UnitQuaternion, Vector3, Vector6};
+use rand::SeedableRng;
+use rand::rngs::StdRng;
+use rand_distr::{Distribution, StandardNormal};
+use rayon::prelude::*;
+use sigmatask::belief::CorrelatedPose;
+use sigmatask::estimate::touch::{
+    ProximityModel, ScalingSeries, TouchReading, TouchSession, TouchSetting, localize, plan_touch,
+    update_plan_belief,
+};
+
+const HALF: [f64; 3] = [0.03, 0.02, 0.015];
+
+fn model() -> ProximityModel {
+    ProximityModel {
+        half_extents: Vector3::from(HALF),
+        tip_radius: 0.003,
+        sigma_position: 5e-5,
+        sigma_normal: 0.08,
+        outlier_distance: 4.0,
+    }
+}
+
+/// The signed distance from a point to the box (part frame).
+fn box_sdf(p: &Vector3<f64>) -> f64 {
+    let q = Vector3::new(p.x.abs() - HALF[0], p.y.abs() - HALF[1], p.z.abs() - HALF[2]);
+    let outside = Vector3::new(q.x.max(0.0), q.y.max(0.0), q.z.max(0.0)).norm();
+    outside + q.x.max(q.y).max(q.z).min(0.0)
+}
+
+fn normal(rng: &mut StdRng) -> Vector3<f64> {
+    Vector3::new(
+        StandardNormal.sample(rng),
+        StandardNormal.sample(rng),
+        StandardNormal.sample(rng),
+    )
+}
+
+/// What the probe reads touching the true box along a planned line: the
+/// tip's centre where the sphere first meets the box, and the surface
+/// normal there, both with the model's noise.
+fn read(
+    truth: &Isometry3<f64>,
+    start: &Point3<f64>,
+    direction: &Vector3<f64>,
+    travel: f64,
+    rng: &mut StdRng,
+) -> TouchReading {
+    let m = model();
+    let inverse = truth.inverse();
+    let gap = |s: f64| box_sdf(&(inverse * (start + direction * s)).coords) - m.tip_radius;
+    if gap(travel) > 0.0 {
+        // The sphere's closest approach is at the end only if it never
+        // crosses; march to be sure.
+        let steps = 400;
+        if (0..=steps).all(|i| gap(travel * i as f64 / steps as f64) > 0.0) {
+            return TouchReading::Miss {
+                from: *start,
+                to: start + direction * travel,
+            };
+        }
+    }
+    let steps = 400;
+    let mut hi = travel;
+    for i in 0..=steps {
+        let s = travel * i as f64 / steps as f64;
+        if gap(s) <= 0.0 {
+            hi = s;
+            break;
+        }
+    }
+    let mut lo = (hi - travel / steps as f64).max(0.0);
+    for _ in 0..60 {
+        let mid = 0.5 * (lo + hi);
+        if gap(mid) > 0.0 {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    let centre = start + direction * hi;
+    let local = (inverse * centre).coords;
+    let e = 1e-7;
+    let grad = Vector3::new(
+        box_sdf(&(local + Vector3::x() * e)) - box_sdf(&(local - Vector3::x() * e)),
+        box_sdf(&(local + Vector3::y() * e)) - box_sdf(&(local - Vector3::y() * e)),
+        box_sdf(&(local + Vector3::z() * e)) - box_sdf(&(local - Vector3::z() * e)),
+    );
+    let n_true = truth.rotation * grad.normalize();
+    let noisy_centre = centre + normal(rng) * m.sigma_position / 3f64.sqrt() * 3f64.sqrt();
+    let tilt = normal(rng) * m.sigma_normal / 2f64.sqrt();
+    let tilt = tilt - n_true * n_true.dot(&tilt);
+    TouchReading::Contact {
+        centre: noisy_centre,
+        normal: Unit::new_normalize(n_true + tilt),
+    }
+}
+
+struct Run {
+    translation_error: f64,
+    rotation_error: f64,
+    nees: f64,
+    outliers: usize,
+}
+
+fn prior_cov() -> Matrix6<f64> {
+    let s = Vector6::new(
+        5f64.to_radians(),
+        5f64.to_radians(),
+        5f64.to_radians(),
+        5e-3,
+        5e-3,
+        5e-3,
+    );
+    Matrix6::from_diagonal(&s.component_mul(&s))
+}
+
+/// One seeded run: a true pose drawn from the 5 mm / 5° prior, `touches`
+/// planned and read, `corrupt` (if any) replaced by a contact 10 mm off.
+fn run(seed: u64, touches: usize, corrupt: Option<usize>) -> Run {
+    let mut rng = StdRng::seed_from_u64(seed);
+    let nominal = Isometry3::from_parts(
+        Translation3::new(0.5, 0.1, HALF[2]),
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.3),
+    );
+    let prior = CorrelatedPose::new(nominal, prior_cov()).unwrap();
+    let truth = prior.sample(1, &mut rng)[0];
+    let setting = TouchSetting {
+        model: model(),
+        keepouts: vec![],
+        table_z: -1.0,
+        reach: 1.0,
+        clearance: 3e-3,
+        stand_out: 0.0,
+    };
+    let mut session = TouchSession::new(prior.clone(), setting, touches);
+    let mut k = 0;
+    while let Some(plan) = session.next_plan() {
+        let mut reading = read(
+            &truth,
+            &plan.start,
+            &plan.direction.into_inner(),
+            plan.travel,
+            &mut rng,
+        );
+        if corrupt == Some(k) {
+            if let TouchReading::Contact { centre, normal } = reading {
+                reading = TouchReading::Contact {
+                    centre: centre - plan.direction.into_inner() * 0.01,
+                    normal,
+                };
+            }
+        }
+        session.record(plan, reading);
+        k += 1;
+    }
+    let readings = session.readings().to_vec();
+    let estimate = localize(
+        &prior,
+        &readings,
+        &model(),
+        &ScalingSeries::default(),
+        &mut rng,
+    )
+    .expect("estimate");
+    let mean = estimate.gaussian.mean();
+    let rot = sigmatask::belief::so3::log(&(truth.rotation * mean.rotation.inverse()));
+    let trans = truth.translation.vector - mean.translation.vector;
+    let d = Vector6::new(rot.x, rot.y, rot.z, trans.x, trans.y, trans.z);
+    let nees = (d.transpose() * estimate.gaussian.cov().try_inverse().unwrap() * d)[0];
+    Run {
+        translation_error: trans.norm(),
+        rotation_error: rot.norm(),
+        nees,
+        outliers: estimate.readings.iter().filter(|r| r.outlier).count(),
+    }
+}
+
+fn summary(runs: &[Run]) -> (f64, f64, f64, f64) {
+    let n = runs.len() as f64;
+    let within = runs
+        .iter()
+        .filter(|r| r.translation_error <= 0.5e-3 && r.rotation_error <= 0.5f64.to_radians())
+        .count() as f64
+        / n;
+    let mean_nees = runs.iter().map(|r| r.nees).sum::<f64>() / n;
+    let inside = runs.iter().filter(|r| r.nees <= 12.59).count() as f64 / n;
+    let worst = runs.iter().map(|r| r.translation_error).fold(0.0, f64::max);
+    (within, mean_nees, inside, worst)
+}
+
+#[test]
+fn six_planned_touches_localize_a_box_honestly() {
+    let runs: Vec<Run> = (0..100u64).into_par_iter().map(|s| run(s, 6, None)).collect();
+    let (within, nees, inside, worst) = summary(&runs);
+    for (i, r) in runs.iter().enumerate() {
+        if r.rotation_error > 0.5f64.to_radians() {
+            println!("seed {i}: rotation error {:.3}°, NEES {:.1}", r.rotation_error.to_degrees(), r.nees);
+        }
+    }
+    println!(
+        "6 touches, 100 seeds: {:.0} % within 0.5 mm / 0.5°, worst {:.3} mm, mean NEES {nees:.2} (dof 6), {:.0} % inside the 95 % region",
+        within * 100.0,
+        worst * 1e3,
+        inside * 100.0
+    );
+    assert!(within >= 0.95, "{within}");
+    assert!((nees - 6.0).abs() < 1.0, "{nees}");
+    assert!((0.90..=0.99).contains(&inside), "{inside}");
+}
+
+#[test]
+fn a_wrong_contact_among_redundant_touches_is_rejected() {
+    let runs: Vec<Run> = (0..40u64)
+        .into_par_iter()
+        .map(|s| run(1000 + s, 12, Some(6 + (s % 6) as usize)))
+        .collect();
+    let (within, nees, inside, worst) = summary(&runs);
+    let flagged = runs.iter().filter(|r| r.outliers >= 1).count();
+    for (i, r) in runs.iter().enumerate() {
+        if r.translation_error > 0.5e-3 || r.rotation_error > 0.5f64.to_radians() {
+            println!("seed {i} (touch {} wrong): errors {:.3} mm {:.3}°, NEES {:.1}, outliers {}", 6 + i % 6, r.translation_error * 1e3, r.rotation_error.to_degrees(), r.nees, r.outliers);
+        }
+    }
+    println!(
+        "12 touches, one 10 mm off, 40 seeds: {:.0} % within 0.5 mm / 0.5°, worst {:.3} mm, mean NEES {nees:.2}, {:.0} % inside, outlier flagged in {flagged}",
+        within * 100.0,
+        worst * 1e3,
+        inside * 100.0
+    );
+    assert!(within >= 0.95, "{within}");
+}
+
+#[test]
+#[ignore]
+fn debug_one() {
+    for seed in 0..4u64 {
+        let mut rng = StdRng::seed_from_u64(seed);
+        let nominal = Isometry3::from_parts(
+            Translation3::new(0.5, 0.1, HALF[2]),
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.3),
+        );
+        let prior = CorrelatedPose::new(nominal, prior_cov()).unwrap();
+        let truth = prior.sample(1, &mut rng)[0];
+        let setting = TouchSetting { model: model(), keepouts: vec![], table_z: -1.0, reach: 1.0, clearance: 3e-3, stand_out: 0.0 };
+        let mut belief = prior.clone();
+        let mut plans = Vec::new();
+        let mut readings = Vec::new();
+        for _ in 0..6 {
+            let plan = plan_touch(&belief, &setting, &plans).unwrap();
+            let reading = read(&truth, &plan.start, &plan.direction.into_inner(), plan.travel, &mut rng);
+            let (next, inn) = update_plan_belief(&belief, &setting.model, &plan, &reading, 4.0);
+            println!("face {} at {:?} info {:.2} innovation {:?} miss {}", plan.face, plan.point_in_part.coords.as_slice(), plan.information, inn, matches!(reading, TouchReading::Miss{..}));
+            belief = next;
+            plans.push(plan);
+            readings.push(reading);
+        }
+        let sd: Vec<f64> = (0..6).map(|i| belief.cov()[(i,i)].sqrt()).collect();
+        println!("plan belief sd {sd:?}");
+        let e = localize(&prior, &readings, &model(), &ScalingSeries::default(), &mut rng).unwrap();
+        let sd: Vec<f64> = (0..6).map(|i| e.gaussian.cov()[(i,i)].sqrt()).collect();
+        let m = e.gaussian.mean();
+        println!("est sd {sd:?} err t {:?} ess {:.0} stages {} evals {} other {:.3} fits {:?}", (truth.translation.vector - m.translation.vector).as_slice(), e.effective_sample_size, e.stages, e.evaluations, e.other_mode_mass, e.readings);
+    }
+}
+
+#[path = "common/runs.rs"]
+mod runs;
+
+/// The `touch localize` step in the simulated cell over 200 seeds, from
+/// the rough camera's 5 mm / 5° belief: accuracy against the truth and
+/// honesty of the full 6 × 6 covariance.
+#[test]
+fn touch_localize_in_the_sim_is_accurate_and_honest() {
+    let traces = runs::traces("tests/data/exec/touch.task", None, 200);
+    let mut runs = Vec::new();
+    for trace in &traces {
+        let step = &trace.steps[1];
+        assert!(step.outcome.is_ok(), "seed {}: {:?}", trace.seed, step.outcome);
+        let d = &step.details;
+        runs.push(Run {
+            translation_error: d["true_error_m"].as_f64().expect("truth"),
+            rotation_error: d["true_error_rad"].as_f64().expect("truth"),
+            nees: d["true_nees"].as_f64().expect("truth"),
+            outliers: 0,
+        });
+    }
+    let (within, nees, inside, worst) = summary(&runs);
+    let worst_rot = runs.iter().map(|r| r.rotation_error).fold(0.0, f64::max);
+    println!(
+        "sim, 200 seeds: {:.1} % within 0.5 mm / 0.5°, worst {:.3} mm / {:.3}°, mean NEES {nees:.2} (dof 6), {:.1} % inside the 95 % region",
+        within * 100.0,
+        worst * 1e3,
+        worst_rot.to_degrees(),
+        inside * 100.0
+    );
+    assert!(within >= 0.95, "{within}");
+    assert!((0.90..=0.98).contains(&inside), "{inside}");
+    assert!((nees - 6.0).abs() <= 0.9, "{nees}");
+}
