@@ -156,7 +156,7 @@ fn steps_whose_estimators_have_not_landed_are_refused_before_anything_moves() {
                 .unwrap_or("")
         })
         .collect();
-    assert_eq!(refused, vec!["touch", "insert"]);
+    assert_eq!(refused, vec!["insert"]);
 }
 
 #[test]

@@ -28,8 +28,8 @@ pub mod so3;
 
 pub use correlated::CorrelatedPose;
 pub use fit::{FitConfig, FitDiagnostics, FitReport, Fitted, MixtureComponent};
-pub use particles::{LogWeights, Particles, Update};
 pub(crate) use particles::normal_vector6;
+pub use particles::{LogWeights, Particles, Update};
 pub use planar::{PlanarGaussian, PlanarParticles};
 pub use pose::{DroppedCrossCovariance, PoseGaussian, left_perturbed};
 pub use se3::PoseGaussianSe3;

@@ -135,7 +135,7 @@ fn default_reach() -> f64 {
     0.12
 }
 fn default_touch_sigma() -> f64 {
-    12e-6
+    10e-6
 }
 fn default_normal_sigma() -> f64 {
     0.1

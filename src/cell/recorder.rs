@@ -158,7 +158,11 @@ impl<C: Cell> Cell for Recorder<C> {
 
     fn deploy_probe(&mut self, deployed: bool) -> Result<(), CellError> {
         let result = self.inner.deploy_probe(deployed);
-        self.record(CallKind::DeployProbe, json!({ "deployed": deployed }), result)
+        self.record(
+            CallKind::DeployProbe,
+            json!({ "deployed": deployed }),
+            result,
+        )
     }
 
     fn truth(&self) -> Option<&dyn GroundTruth> {

@@ -9,12 +9,14 @@
 //! distance is
 //!
 //! ```text
-//! D_f(X)² = ((c·u_f − h_f − r)² + e_f(c)²) / σ_p² + |n − u_f|² / σ_n²
+//! D_f(X)² = (|c − q_f(c)| − r)² / σ_p² + |n − m_f(c)|² / σ_n²
 //! ```
 //!
-//! where `u_f` is the face's outward normal, `h_f` its distance from the
-//! centre, `r` the tip radius and `e_f` how far `c` lies beyond the face's
-//! edges; `|n − u_f| = 2 sin(θ/2) ≈ θ`. The reading's distance is the least
+//! where `q_f(c)` is the point of the face (a rectangle) closest to `c`,
+//! `r` the tip radius, and `m_f` the normal the contact would have: the
+//! face's outward normal while `c` lies over the face, the direction from
+//! the edge to `c` past it (a tip touching an edge sits `r` from the edge,
+//! not from the face's plane); `|n − m| = 2 sin(θ/2) ≈ θ`. The reading's distance is the least
 //! over the faces. A reading is an outlier with some probability: its
 //! likelihood is `e^{−D²/2} + e^{−c²/2}` (`c` = [`ProximityModel::outlier_distance`]),
 //! so a wrong contact costs a constant instead of dragging the pose. The
@@ -33,7 +35,8 @@
 //! against the neighbourhoods of the survivors before it), weighs the
 //! samples by the likelihood annealed to `τ = (δ/δ*)²`, and prunes by
 //! resampling, duplicates dropped. `δ*` is the scale at which the probe's
-//! noise is resolved: `σ_p` over the prior's largest translation σ.
+//! noise is resolved, `σ_p` over the prior's largest translation σ, or
+//! coarser ([`ScalingSeries::precision_m`]) when the polish can take over.
 //!
 //! **Polish.** The survivors locate the mode; the posterior is then made
 //! exact: Gauss–Newton on the robust objective (prior and readings, each
@@ -118,24 +121,29 @@ pub enum TouchReading {
 impl ProximityModel {
     /// The squared distance `D²` of a contact reading from face `f` of the
     /// part at `part_from_base` (the inverse of its pose).
-    fn face_distance2(
-        &self,
-        f: usize,
-        c: &Vector3<f64>,
-        n: &Vector3<f64>,
-    ) -> (f64, [f64; 6]) {
+    fn face_distance2(&self, f: usize, c: &Vector3<f64>, n: &Vector3<f64>) -> (f64, [f64; 4]) {
         let (axis, sign) = face_axis(f);
         let h = &self.half_extents;
-        let normal = sign * c[axis] - h[axis] - self.tip_radius;
         let (j, k) = ((axis + 1) % 3, (axis + 2) % 3);
-        let ej = (c[j].abs() - h[j]).max(0.0);
-        let ek = (c[k].abs() - h[k]).max(0.0);
+        // The closest point of the face (a rectangle) to the tip's centre.
+        let mut q = *c;
+        q[axis] = sign * h[axis];
+        q[j] = c[j].clamp(-h[j], h[j]);
+        q[k] = c[k].clamp(-h[k], h[k]);
+        let v = c - q;
+        let over_face = q[j] == c[j] && q[k] == c[k];
         let u = face_normal(f);
-        let dn = n - u;
+        // Over the face the tip's centre lies r out along its normal (or
+        // less, pressed in); past an edge it lies r from the edge, and the
+        // contact normal points from the edge to it.
+        let (gap, expected) = if over_face || v.norm() < 1e-12 {
+            (sign * c[axis] - h[axis] - self.tip_radius, u)
+        } else {
+            (v.norm() - self.tip_radius, v.normalize())
+        };
+        let dn = n - expected;
         let r = [
-            normal / self.sigma_position,
-            ej / self.sigma_position,
-            ek / self.sigma_position,
+            gap / self.sigma_position,
             dn.x / self.sigma_normal,
             dn.y / self.sigma_normal,
             dn.z / self.sigma_normal,
@@ -208,7 +216,10 @@ impl ProximityModel {
                 hi = m2;
             }
         }
-        depth(0.5 * (lo + hi)).max(depth(0.0)).max(depth(1.0)).max(0.0)
+        depth(0.5 * (lo + hi))
+            .max(depth(0.0))
+            .max(depth(1.0))
+            .max(0.0)
     }
 
     /// `D²` of one reading at `pose`.
@@ -242,7 +253,12 @@ impl ProximityModel {
     /// let far = model.log_likelihood(&Isometry3::translation(0.0, 0.0, -0.01), &[on_top], 1.0);
     /// assert!((far - (-8.0)).abs() < 1e-6);
     /// ```
-    pub fn log_likelihood(&self, pose: &Isometry3<f64>, readings: &[TouchReading], tau: f64) -> f64 {
+    pub fn log_likelihood(
+        &self,
+        pose: &Isometry3<f64>,
+        readings: &[TouchReading],
+        tau: f64,
+    ) -> f64 {
         let cap = self.outlier_distance * self.outlier_distance;
         readings
             .iter()
@@ -253,23 +269,32 @@ impl ProximityModel {
             .sum()
     }
 
-    /// The stacked residuals of the readings at `pose` (six per contact at
+    /// The stacked residuals of the readings at `pose` (four per contact at
     /// its best face, one per miss), each scaled by the square root of the
     /// reading's inlier weight.
-    fn residuals(&self, pose: &Isometry3<f64>, readings: &[TouchReading], weights: &[f64]) -> Vec<f64> {
+    fn residuals(
+        &self,
+        pose: &Isometry3<f64>,
+        readings: &[TouchReading],
+        weights: &[f64],
+        faces: Option<&[usize]>,
+    ) -> Vec<f64> {
         let inverse = pose.inverse();
-        let mut out = Vec::with_capacity(readings.len() * 6);
-        for (reading, w) in readings.iter().zip(weights) {
+        let mut out = Vec::with_capacity(readings.len() * 4);
+        for (i, (reading, w)) in readings.iter().zip(weights).enumerate() {
             let s = w.sqrt();
             match reading {
                 TouchReading::Contact { centre, normal } => {
                     let c = (inverse * centre).coords;
                     let n = inverse.rotation * normal.into_inner();
-                    let r = (0..6)
-                        .map(|f| self.face_distance2(f, &c, &n))
-                        .min_by(|a, b| a.0.total_cmp(&b.0))
-                        .map(|(_, r)| r)
-                        .unwrap_or([0.0; 6]);
+                    let r = match faces.and_then(|f| f.get(i)) {
+                        Some(&f) => self.face_distance2(f, &c, &n).1,
+                        None => (0..6)
+                            .map(|f| self.face_distance2(f, &c, &n))
+                            .min_by(|a, b| a.0.total_cmp(&b.0))
+                            .map(|(_, r)| r)
+                            .unwrap_or([0.0; 4]),
+                    };
                     out.extend(r.iter().map(|v| v * s));
                 }
                 TouchReading::Miss { from, to } => {
@@ -288,7 +313,8 @@ fn upper_tail(s: f64) -> f64 {
     let t = 1.0 / (1.0 + 0.327_591_1 * x.abs());
     let poly = t
         * (0.254_829_592
-            + t * (-0.284_496_736 + t * (1.421_413_741 + t * (-1.453_152_027 + t * 1.061_405_429))));
+            + t * (-0.284_496_736
+                + t * (1.421_413_741 + t * (-1.453_152_027 + t * 1.061_405_429))));
     let erfc = poly * (-x * x).exp();
     let tail = 0.5 * erfc;
     if s >= 0.0 { tail } else { 1.0 - tail }
@@ -312,6 +338,10 @@ pub struct ScalingSeries {
     pub max_samples: usize,
     /// The particles of the returned posterior.
     pub posterior_particles: usize,
+    /// The series zooms until it resolves the probe's σ or this (m),
+    /// whichever is coarser; the polish takes the mode from there, so the
+    /// series need only find its basin.
+    pub precision_m: f64,
 }
 
 impl Default for ScalingSeries {
@@ -321,6 +351,7 @@ impl Default for ScalingSeries {
             region_sigmas: 4.0,
             max_samples: 4000,
             posterior_particles: 2000,
+            precision_m: 0.1e-3,
         }
     }
 }
@@ -351,6 +382,9 @@ pub struct TouchEstimate {
     pub evaluations: usize,
     /// The effective sample size of the returned particles.
     pub effective_sample_size: f64,
+    /// The mode came from the series (`false`: from one of the extra
+    /// starts, the series having settled elsewhere).
+    pub series_mode: bool,
     /// The mass the series' last stage put more than 5σ (of the posterior)
     /// from its mode: another pose that explains the readings.
     pub other_mode_mass: f64,
@@ -469,17 +503,51 @@ pub fn localize<R: Rng + ?Sized>(
     config: &ScalingSeries,
     rng: &mut R,
 ) -> Result<TouchEstimate, TouchError> {
+    localize_from(prior, readings, model, config, &[], rng)
+}
+
+/// [`localize`] with more poses to polish besides the series' best (the
+/// planner's own estimate, say): the polished pose of highest posterior
+/// wins, so a series that settled in the wrong basin cannot lose a mode
+/// another estimate found.
+///
+/// ```
+/// use nalgebra::{Isometry3, Matrix6, Point3, Unit, Vector3};
+/// use rand::SeedableRng;
+/// use sigmatask::belief::CorrelatedPose;
+/// use sigmatask::estimate::touch::{localize_from, ProximityModel, ScalingSeries, TouchReading};
+/// let model = ProximityModel { half_extents: Vector3::new(0.03, 0.02, 0.015), tip_radius: 0.002,
+///     sigma_position: 1e-4, sigma_normal: 0.1, outlier_distance: 4.0 };
+/// let on_top = TouchReading::Contact { centre: Point3::new(0.0, 0.0, 0.017), normal: Unit::new_normalize(Vector3::z()) };
+/// let prior = CorrelatedPose::new(Isometry3::identity(), Matrix6::identity() * 1e-6).unwrap();
+/// let mut rng = rand::rngs::StdRng::seed_from_u64(3);
+/// let hint = Isometry3::translation(0.0, 0.0, 0.001);
+/// let e = localize_from(&prior, &[on_top], &model, &ScalingSeries::default(), &[hint], &mut rng).unwrap();
+/// assert!(e.gaussian.mean().translation.z.abs() < 1e-3);
+/// ```
+pub fn localize_from<R: Rng + ?Sized>(
+    prior: &CorrelatedPose,
+    readings: &[TouchReading],
+    model: &ProximityModel,
+    config: &ScalingSeries,
+    starts: &[Isometry3<f64>],
+    rng: &mut R,
+) -> Result<TouchEstimate, TouchError> {
     if readings.is_empty() {
         return Err(TouchError::NoReadings);
     }
     for (i, r) in readings.iter().enumerate() {
         let finite = match r {
-            TouchReading::Contact { centre, normal } => {
-                centre.coords.iter().chain(normal.iter()).all(|v| v.is_finite())
-            }
-            TouchReading::Miss { from, to } => {
-                from.coords.iter().chain(to.coords.iter()).all(|v| v.is_finite())
-            }
+            TouchReading::Contact { centre, normal } => centre
+                .coords
+                .iter()
+                .chain(normal.iter())
+                .all(|v| v.is_finite()),
+            TouchReading::Miss { from, to } => from
+                .coords
+                .iter()
+                .chain(to.coords.iter())
+                .all(|v| v.is_finite()),
         };
         if !finite {
             return Err(TouchError::NotFinite(i));
@@ -503,7 +571,7 @@ pub fn localize<R: Rng + ?Sized>(
         .sqrt()
         .max(model.sigma_position);
     let delta0 = config.region_sigmas;
-    let delta_star = (model.sigma_position / prior_scale).min(delta0 / 2.0);
+    let delta_star = (model.sigma_position.max(config.precision_m) / prior_scale).min(delta0 / 2.0);
     let zoom = 2f64.powf(-1.0 / 6.0);
     let stages = (6.0 * (delta0 / delta_star).log2()).ceil() as usize;
     let per = ((config.per_neighbourhood as f64) / zoom.powi(6)).ceil() as usize;
@@ -513,7 +581,11 @@ pub fn localize<R: Rng + ?Sized>(
             .par_iter()
             .map(|z| {
                 let pose = white.pose(z);
-                let prior_term = if with_prior { -0.5 * z.norm_squared() } else { 0.0 };
+                let prior_term = if with_prior {
+                    -0.5 * z.norm_squared()
+                } else {
+                    0.0
+                };
                 prior_term + model.log_likelihood(&pose, readings, tau)
             })
             .collect()
@@ -554,7 +626,28 @@ pub fn localize<R: Rng + ?Sized>(
         .max_by(|a, b| a.1.total_cmp(b.1))
         .map(|(z, _)| white.pose(z))
         .unwrap_or(white.mean);
-    let (map, hessian) = polish(&white, model, readings, best);
+    // The series leaves the mode to about its precision: the polish starts
+    // with readings counted inliers to a few times that.
+    let polish_tau =
+        (3.0 * config.precision_m.max(model.sigma_position) / model.sigma_position).powi(2);
+    let log_posterior =
+        |pose: &Isometry3<f64>| white.log_prior(pose) + model.log_likelihood(pose, readings, 1.0);
+    let polished: Vec<(Isometry3<f64>, Matrix6<f64>)> = std::iter::once(best)
+        .chain(starts.iter().copied())
+        .map(|start| polish(&white, model, readings, start, None, polish_tau))
+        .collect();
+    let scores: Vec<f64> = polished.iter().map(|(p, _)| log_posterior(p)).collect();
+    let winner = (0..polished.len())
+        .max_by(|&a, &b| scores[a].total_cmp(&scores[b]))
+        .unwrap_or(0);
+    // The series' own mode, unless another start is clearly better.
+    let winner = if scores[winner] > scores[0] + 1.0 {
+        winner
+    } else {
+        0
+    };
+    let (map, hessian) = polished[winner];
+    let series_mode = winner == 0;
     let cov = hessian
         .try_inverse()
         .map(|c| crate::belief::covariance::symmetrized(&c))
@@ -590,7 +683,8 @@ pub fn localize<R: Rng + ?Sized>(
         .par_iter()
         .zip(draws.par_iter())
         .map(|(pose, xi)| {
-            white.log_prior(pose) + model.log_likelihood(pose, readings, 1.0)
+            white.log_prior(pose)
+                + model.log_likelihood(pose, readings, 1.0)
                 + 0.5 * (xi.transpose() * proposal_inv * xi)[0]
         })
         .collect();
@@ -629,6 +723,7 @@ pub fn localize<R: Rng + ?Sized>(
         evaluations,
         effective_sample_size,
         other_mode_mass,
+        series_mode,
     })
 }
 
@@ -685,21 +780,30 @@ fn polish(
     model: &ProximityModel,
     readings: &[TouchReading],
     start: Isometry3<f64>,
+    fixed: Option<(&[f64], &[usize])>,
+    tau0: f64,
 ) -> (Isometry3<f64>, Matrix6<f64>) {
+    let fixed_weights = fixed.map(|f| f.0);
+    let faces = fixed.map(|f| f.1);
     let cap2 = model.outlier_distance * model.outlier_distance;
     let stacked = |pose: &Isometry3<f64>, weights: &[f64]| -> DVector<f64> {
-        let mut r = model.residuals(pose, readings, weights);
+        let mut r = model.residuals(pose, readings, weights, faces);
         let z = white.l_inv * tangent(&white.mean, pose);
         r.extend(z.iter());
         DVector::from_vec(r)
     };
-    let inlier_weights = |pose: &Isometry3<f64>| -> Vec<f64> {
+    // P(inlier) under the mixture e^{−D²/2τ} + e^{−c²/2τ}, annealed from
+    // τ₀ to 1 so that a start some σ off does not count every reading an
+    // outlier (graduated non-convexity).
+    let inlier_weights = |pose: &Isometry3<f64>, tau: f64| -> Vec<f64> {
+        if let Some(w) = fixed_weights {
+            return w.to_vec();
+        }
         readings
             .iter()
             .map(|reading| {
                 let d2 = model.reading_distance2(pose, reading);
-                // P(inlier) under the mixture e^{−D²/2} + e^{−c²/2}.
-                1.0 / (1.0 + ((d2 - cap2) / 2.0).min(700.0).exp())
+                1.0 / (1.0 + ((d2 / tau - cap2) / 2.0).min(700.0).exp())
             })
             .collect()
     };
@@ -716,8 +820,9 @@ fn polish(
         j
     };
     let mut pose = start;
-    let mut weights = inlier_weights(&pose);
-    for _ in 0..30 {
+    let mut tau = tau0.max(1.0);
+    let mut weights = inlier_weights(&pose, tau);
+    for _ in 0..40 {
         let r0 = stacked(&pose, &weights);
         let j = jacobian(&pose, &weights, &r0);
         let jtj = j.transpose() * &j;
@@ -741,8 +846,10 @@ fn polish(
             }
             scale *= 0.5;
         }
-        weights = inlier_weights(&pose);
-        if !accepted || (step * scale).norm() < 1e-10 {
+        let annealed = tau <= 1.0;
+        tau = (tau / 4.0).max(1.0);
+        weights = inlier_weights(&pose, tau);
+        if annealed && (!accepted || (step * scale).norm() < 1e-10) {
             break;
         }
     }
@@ -754,7 +861,10 @@ fn polish(
 
 /// The weighted mean (Karcher, about `start`) and 6 × 6 covariance of
 /// particles.
-fn weighted_gaussian(particles: &Particles, start: &Isometry3<f64>) -> Result<CorrelatedPose, BeliefError> {
+fn weighted_gaussian(
+    particles: &Particles,
+    start: &Isometry3<f64>,
+) -> Result<CorrelatedPose, BeliefError> {
     let w = particles.weights().normalized();
     let mut mean = *start;
     for _ in 0..20 {
@@ -818,6 +928,10 @@ pub struct TouchSetting {
     pub stand_out: f64,
 }
 
+/// Added to a contact's expected spread before it is gated (m): the
+/// planner's linear prediction is no better than this.
+const GATE_FLOOR: f64 = 0.1e-3;
+
 /// The least reading σ the planner judges information with (m).
 const PLANNING_SIGMA: f64 = 0.5e-3;
 
@@ -838,10 +952,28 @@ pub struct TouchPlan {
     pub information: f64,
 }
 
+/// The direction to approach a face whose outward normal is `n` (base
+/// frame): vertical for a face within 25° of looking up, horizontal for
+/// one within 25° of looking sideways, `−n` otherwise.
+fn approach_direction(n: &Vector3<f64>) -> Vector3<f64> {
+    let limit = 25f64.to_radians().cos();
+    if n.z > limit {
+        -Vector3::z()
+    } else if n.z.abs() < (1.0 - limit * limit).sqrt() {
+        -Vector3::new(n.x, n.y, 0.0).normalize()
+    } else {
+        -n
+    }
+}
+
 /// The linearised point-on-plane reading of touching `point` (part frame)
 /// on face `f` of the part at `mean`: `H` with `δd = H ξ` for the left
 /// perturbation `ξ = [δR; δt]`, and the face's normal in the base.
-fn plane_jacobian(mean: &Isometry3<f64>, f: usize, point: &Point3<f64>) -> (Vector6<f64>, Vector3<f64>) {
+fn plane_jacobian(
+    mean: &Isometry3<f64>,
+    f: usize,
+    point: &Point3<f64>,
+) -> (Vector6<f64>, Vector3<f64>) {
     let n = mean.rotation * face_normal(f);
     let a = mean.rotation * point.coords;
     let an = a.cross(&n);
@@ -868,7 +1000,21 @@ fn plane_jacobian(mean: &Isometry3<f64>, f: usize, point: &Point3<f64>) -> (Vect
 /// let plan = plan_touch(&belief, &setting, &[]).unwrap();
 /// assert_ne!(plan.face, 5, "never the face on the table");
 /// ```
-pub fn plan_touch(belief: &CorrelatedPose, setting: &TouchSetting, done: &[TouchPlan]) -> Option<TouchPlan> {
+pub fn plan_touch(
+    belief: &CorrelatedPose,
+    setting: &TouchSetting,
+    done: &[TouchPlan],
+) -> Option<TouchPlan> {
+    plan_judged(belief, belief.cov(), setting, done)
+}
+
+/// [`plan_touch`] with the information judged on its own covariance.
+fn plan_judged(
+    belief: &CorrelatedPose,
+    judge: &Matrix6<f64>,
+    setting: &TouchSetting,
+    done: &[TouchPlan],
+) -> Option<TouchPlan> {
     let model = &setting.model;
     let mean = belief.mean();
     let cov = belief.cov();
@@ -907,8 +1053,10 @@ pub fn plan_touch(belief: &CorrelatedPose, setting: &TouchSetting, done: &[Touch
                 // The 3σ displacement of the landing point, in the base.
                 let a_vec = mean.rotation * point.coords;
                 let mut jp = nalgebra::Matrix3x6::zeros();
-                jp.fixed_view_mut::<3, 3>(0, 0).copy_from(&(-so3::hat(&a_vec)));
-                jp.fixed_view_mut::<3, 3>(0, 3).copy_from(&nalgebra::Matrix3::identity());
+                jp.fixed_view_mut::<3, 3>(0, 0)
+                    .copy_from(&(-so3::hat(&a_vec)));
+                jp.fixed_view_mut::<3, 3>(0, 3)
+                    .copy_from(&nalgebra::Matrix3::identity());
                 let point_cov = jp * cov * jp.transpose();
                 let three_sigma = 3.0 * point_cov.symmetric_eigenvalues().amax().max(0.0).sqrt();
                 // How far the landing point may stray along each of the
@@ -934,9 +1082,12 @@ pub fn plan_touch(belief: &CorrelatedPose, setting: &TouchSetting, done: &[Touch
                 let mut hit = (1.0 - 2.0 * upper_tail(sj)) * (1.0 - 2.0 * upper_tail(sk));
                 let variance = (row.transpose() * cov * row)[0];
                 let along = variance.max(0.0).sqrt() * 3.0 + setting.clearance;
-                // The approach runs along the believed normal, which may
-                // lean: its start lies this far sideways of its end.
-                let lean = along * (1.0 - n.z * n.z).max(0.0).sqrt();
+                // The approach: straight down onto a face that looks up,
+                // level onto one that looks sideways, along the believed
+                // normal otherwise (and then its start lies this far
+                // sideways of its end).
+                let approach = approach_direction(&n);
+                let lean = along * (1.0 - approach.dot(&n).powi(2)).max(0.0).sqrt();
                 let mut blocked = false;
                 for o in setting.keepouts.iter().filter(|o| o.face == f) {
                     let mut d = point.coords - o.centre.coords;
@@ -967,10 +1118,9 @@ pub fn plan_touch(belief: &CorrelatedPose, setting: &TouchSetting, done: &[Touch
                     }
                 }
                 // Earlier touches on this face.
-                if done
-                    .iter()
-                    .any(|d| d.face == f && (d.point_in_part - point).norm() < 0.25 * h[j].min(h[k]))
-                {
+                if done.iter().any(|d| {
+                    d.face == f && (d.point_in_part - point).norm() < 0.25 * h[j].min(h[k])
+                }) {
                     continue;
                 }
                 // Judged with a reading σ of at least 0.5 mm, a direction
@@ -978,7 +1128,8 @@ pub fn plan_touch(belief: &CorrelatedPose, setting: &TouchSetting, done: &[Touch
                 // touches spread over the directions and make each one
                 // checkable against another (a wrong contact stands out).
                 let judged = model.sigma_position.max(PLANNING_SIGMA);
-                let information = 0.5 * (1.0 + variance / (judged * judged)).ln();
+                let judged_variance = (row.transpose() * judge * row)[0];
+                let information = 0.5 * (1.0 + judged_variance / (judged * judged)).ln();
                 // The expected information: a miss tells little.
                 let expected = information * hit.max(0.0);
                 if best.is_none_or(|_| expected > best_expected + 1e-12) {
@@ -986,9 +1137,9 @@ pub fn plan_touch(belief: &CorrelatedPose, setting: &TouchSetting, done: &[Touch
                     best = Some(TouchPlan {
                         face: f,
                         point_in_part: point,
-                        start: target + n * along,
-                        direction: Unit::new_normalize(-n),
-                        travel: 2.0 * along,
+                        start: target - approach * (along / approach.dot(&-n).max(0.5)),
+                        direction: Unit::new_normalize(approach),
+                        travel: 2.0 * along / approach.dot(&-n).max(0.5),
                         information,
                     });
                 }
@@ -999,9 +1150,7 @@ pub fn plan_touch(belief: &CorrelatedPose, setting: &TouchSetting, done: &[Touch
 }
 
 /// The planning belief after a reading of `plan`: a Kalman step on the
-/// point-on-plane residual of a contact, with the reading's σ taken as at
-/// least 0.5 mm so that the planner keeps room to check each direction a
-/// second time (the belief unchanged by a miss,
+/// point-on-plane residual of a contact (the belief unchanged by a miss,
 /// or by a contact more than `gate` σ from where it was expected, which
 /// the planner does not trust and the estimator judges). Returns the new
 /// belief and the reading's innovation in σ.
@@ -1037,15 +1186,18 @@ pub fn update_plan_belief(
     let (row, n) = plane_jacobian(mean, plan.face, &plan.point_in_part);
     let face_point = mean * plan.point_in_part;
     let innovation = n.dot(&(centre - face_point)) - model.tip_radius;
-    let judged = model.sigma_position.max(PLANNING_SIGMA);
-    let s = (row.transpose() * cov * row)[0] + judged * judged;
+    let s = (row.transpose() * cov * row)[0]
+        + model.sigma_position * model.sigma_position
+        + GATE_FLOOR * GATE_FLOOR;
     let in_sigmas = innovation / s.sqrt();
     if in_sigmas.abs() > gate {
         return (belief.clone(), Some(in_sigmas));
     }
     let gain = cov * row / s;
     let xi = gain * innovation;
-    let new_cov = crate::belief::covariance::symmetrized(&((Matrix6::identity() - gain * row.transpose()) * cov));
+    let new_cov = crate::belief::covariance::symmetrized(
+        &((Matrix6::identity() - gain * row.transpose()) * cov),
+    );
     let new_mean = perturbed(mean, &xi);
     match CorrelatedPose::new(new_mean, new_cov) {
         Ok(updated) => (updated, Some(in_sigmas)),
@@ -1053,15 +1205,38 @@ pub fn update_plan_belief(
     }
 }
 
+/// The covariance the planner judges information with, after a contact
+/// on `plan`'s line: a Kalman step with the reading's σ taken as at least
+/// 0.5 mm, so that a direction one touch has found still gains from a
+/// second and extra touches spread over the directions (each then
+/// checkable against another: a wrong contact stands out).
+fn judged_update(
+    judge: &Matrix6<f64>,
+    mean: &Isometry3<f64>,
+    model: &ProximityModel,
+    plan: &TouchPlan,
+) -> Matrix6<f64> {
+    let (row, _) = plane_jacobian(mean, plan.face, &plan.point_in_part);
+    let judged = model.sigma_position.max(PLANNING_SIGMA);
+    let s = (row.transpose() * judge * row)[0] + judged * judged;
+    let gain = judge * row / s;
+    crate::belief::covariance::symmetrized(
+        &((Matrix6::identity() - gain * row.transpose()) * judge),
+    )
+}
+
 /// The sequence of touches of one localization: plans each touch from
-/// what the earlier ones showed, and when a contact lands more than
-/// `gate` σ from where the planning belief expected it, touches the same
-/// line again (at most `extra` times over the session), so that a wrong
-/// contact is outvoted by two that agree.
+/// what the earlier ones showed (the readings so far solved together with
+/// the prior), and when a contact lands more than 4σ from where the
+/// planning belief expected it, touches the same line again, so that a
+/// wrong contact is outvoted by two that agree; a miss earns one more
+/// touch elsewhere. At most two such extra touches per session.
 #[derive(Debug, Clone)]
 pub struct TouchSession {
     setting: TouchSetting,
+    prior: CorrelatedPose,
     belief: CorrelatedPose,
+    judge: Matrix6<f64>,
     wanted: usize,
     extra: usize,
     gate: f64,
@@ -1088,7 +1263,9 @@ impl TouchSession {
     pub fn new(prior: CorrelatedPose, setting: TouchSetting, touches: usize) -> TouchSession {
         TouchSession {
             setting,
-            belief: prior,
+            judge: *prior.cov(),
+            belief: prior.clone(),
+            prior,
             wanted: touches,
             extra: 2,
             gate: 4.0,
@@ -1108,23 +1285,75 @@ impl TouchSession {
         if self.plans.len() >= self.wanted {
             return None;
         }
-        plan_touch(&self.belief, &self.setting, &self.plans)
+        plan_judged(&self.belief, &self.judge, &self.setting, &self.plans)
     }
 
     /// Records what a planned touch read.
     pub fn record(&mut self, plan: TouchPlan, reading: TouchReading) {
-        let (belief, innovation) =
-            update_plan_belief(&self.belief, &self.setting.model, &plan, &reading, self.gate);
+        let (_, innovation) = update_plan_belief(
+            &self.belief,
+            &self.setting.model,
+            &plan,
+            &reading,
+            self.gate,
+        );
         let repeated = self.plans.last() == Some(&plan);
-        if innovation.is_some_and(|i| i.abs() > self.gate) && self.extra > 0 && !repeated {
+        let gated = innovation.is_some_and(|i| i.abs() > self.gate);
+        // A miss the belief did not expect is checked the same way.
+        let missed = matches!(reading, TouchReading::Miss { .. });
+        if (gated || missed) && self.extra > 0 && !repeated {
             self.extra -= 1;
             self.wanted += 1;
-            self.repeat = Some(plan);
+            if gated {
+                self.repeat = Some(plan);
+            }
         }
-        self.belief = belief;
+        if innovation.is_some() && !gated {
+            self.judge = judged_update(&self.judge, self.belief.mean(), &self.setting.model, &plan);
+        }
         self.plans.push(plan);
         self.readings.push(reading);
         self.innovations.push(innovation);
+        // The planning belief: the readings so far solved together with
+        // the prior (Gauss–Newton, robust), not a chain of linear updates,
+        // which a 5° prior and a 10 µm reading make overconfident.
+        let white = Whitening::new(&self.prior);
+        // Each contact on the face it was planned for (a planning belief
+        // with few readings must not explain one by turning the part until
+        // another face is nearer); contacts the gate turned away do not
+        // count.
+        let faces: Vec<usize> = self.plans.iter().map(|p| p.face).collect();
+        let weights: Vec<f64> = self
+            .innovations
+            .iter()
+            .map(|i| {
+                if i.is_some_and(|i| i.abs() > self.gate) {
+                    0.0
+                } else {
+                    1.0
+                }
+            })
+            .collect();
+        let (mean, hessian) = polish(
+            &white,
+            &self.setting.model,
+            &self.readings,
+            *self.belief.mean(),
+            Some((&weights, &faces)),
+            1.0,
+        );
+        if let Some(cov) = hessian.try_inverse() {
+            if let Ok(belief) =
+                CorrelatedPose::new(mean, crate::belief::covariance::symmetrized(&cov))
+            {
+                self.belief = belief;
+            }
+        }
+    }
+
+    /// The planning belief: the readings so far with the prior.
+    pub fn belief(&self) -> &CorrelatedPose {
+        &self.belief
     }
 
     /// The touches so far.

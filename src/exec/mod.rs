@@ -13,8 +13,8 @@
 mod expect;
 mod insert;
 mod steps;
-mod touch;
 pub mod store;
+mod touch;
 pub mod trace;
 
 pub use store::{BeliefStore, CameraLink, Frame, PartBelief, Representation, StepLog};

@@ -17,7 +17,7 @@ use crate::belief::{CorrelatedPose, so3};
 use crate::cell::{FeatureShape, GuardedMove, GuardedOutcome, StopCondition};
 use crate::estimate::touch::{
     FACE_NAMES, Keepout, ProximityModel, ScalingSeries, TouchReading, TouchSession, TouchSetting,
-    localize,
+    localize_from,
 };
 use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3, Vector6};
 use serde_json::json;
@@ -30,7 +30,7 @@ const SAFE_CLEARANCE: f64 = 0.02;
 /// Free travel before the expected contact, beyond 3σ (m).
 const TOUCH_CLEARANCE: f64 = 0.003;
 /// A reading this many σ from the model is a wrong contact.
-const OUTLIER_SIGMAS: f64 = 4.0;
+const OUTLIER_SIGMAS: f64 = 5.0;
 
 /// The tool pointing down, as it touches.
 fn down() -> UnitQuaternion<f64> {
@@ -124,7 +124,11 @@ pub(super) fn touch(
         if let Some(at) = tip {
             waypoints.push(Point3::new(at.x, at.y, safe_z.max(at.z)));
         }
-        waypoints.push(Point3::new(plan.start.x, plan.start.y, safe_z.max(plan.start.z)));
+        waypoints.push(Point3::new(
+            plan.start.x,
+            plan.start.y,
+            safe_z.max(plan.start.z),
+        ));
         waypoints.push(plan.start);
         for w in &waypoints {
             let target = tool_at(w);
@@ -227,7 +231,9 @@ pub(super) fn touch(
         ..ScalingSeries::default()
     };
     let started = Instant::now();
-    let estimate = match localize(&prior, &readings, &model, &series, &mut ctx.rng) {
+    let hint = *session.belief().mean();
+    let starts = vec![hint];
+    let estimate = match localize_from(&prior, &readings, &model, &series, &starts, &mut ctx.rng) {
         Ok(e) => e,
         Err(error) => {
             result.outcome = StepOutcome::MeasurementInconsistent {
@@ -264,6 +270,7 @@ pub(super) fn touch(
         "evaluations": estimate.evaluations,
         "effective_sample_size": estimate.effective_sample_size,
         "other_mode_mass": estimate.other_mode_mass,
+        "series_mode": estimate.series_mode,
         "compute_s": compute_s,
         "sigma_rot_rad": [sd(0), sd(1), sd(2)],
         "sigma_trans_m": [sd(3), sd(4), sd(5)],
