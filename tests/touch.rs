@@ -109,6 +109,7 @@ struct Run {
     rotation_error: f64,
     nees: f64,
     outliers: usize,
+    contradictory: bool,
 }
 
 fn prior_cov() -> Matrix6<f64> {
@@ -182,7 +183,8 @@ fn run(seed: u64, touches: usize, corrupt: Option<usize>) -> Run {
         translation_error: trans.norm(),
         rotation_error: rot.norm(),
         nees,
-        outliers: estimate.readings.iter().filter(|r| r.outlier).count(),
+        outliers: estimate.outliers(),
+        contradictory: estimate.is_contradictory(),
     }
 }
 
@@ -226,33 +228,44 @@ fn six_planned_touches_localize_a_box_honestly() {
     assert!((0.90..=0.99).contains(&inside), "{inside}");
 }
 
+/// One contact 10 mm off among twelve, at each position in turn: it is
+/// outvoted (the estimate within tolerance), or the touches are reported
+/// contradictory, or at worst the belief is broad enough to hold the
+/// truth. What must never happen: a confident belief that is wrong.
 #[test]
-fn a_wrong_contact_among_redundant_touches_is_rejected() {
-    let runs: Vec<Run> = (0..40u64)
+fn a_wrong_contact_is_outvoted_or_reported() {
+    let runs: Vec<Run> = (0..48u64)
         .into_par_iter()
-        .map(|s| run(1000 + s, 12, Some(6 + (s % 6) as usize)))
+        .map(|s| run(1000 + s, 12, Some((s % 12) as usize)))
         .collect();
-    let (within, nees, inside, worst) = summary(&runs);
-    let flagged = runs.iter().filter(|r| r.outliers >= 1).count();
-    for (i, r) in runs.iter().enumerate() {
-        if r.translation_error > 0.5e-3 || r.rotation_error > 0.5f64.to_radians() {
-            println!(
-                "seed {i} (touch {} wrong): errors {:.3} mm {:.3}°, NEES {:.1}, outliers {}",
-                6 + i % 6,
-                r.translation_error * 1e3,
-                r.rotation_error.to_degrees(),
-                r.nees,
-                r.outliers
-            );
-        }
+    let ok = |r: &Run| r.translation_error <= 0.5e-3 && r.rotation_error <= 0.5f64.to_radians();
+    let outvoted = runs.iter().filter(|r| ok(r)).count();
+    let reported = runs.iter().filter(|r| !ok(r) && r.contradictory).count();
+    let broad = runs
+        .iter()
+        .filter(|r| !ok(r) && !r.contradictory && r.nees <= 12.59)
+        .count();
+    let wrong = runs.len() - outvoted - reported - broad;
+    let late = runs
+        .iter()
+        .enumerate()
+        .filter(|(i, r)| i % 12 >= 6 && ok(r))
+        .count();
+    for (i, r) in runs.iter().enumerate().filter(|(_, r)| !ok(r)) {
+        println!(
+            "seed {i} (touch {} wrong): errors {:.3} mm {:.3}°, NEES {:.1}, outliers {}",
+            i % 12 + 1,
+            r.translation_error * 1e3,
+            r.rotation_error.to_degrees(),
+            r.nees,
+            r.outliers
+        );
     }
     println!(
-        "12 touches, one 10 mm off, 40 seeds: {:.0} % within 0.5 mm / 0.5°, worst {:.3} mm, mean NEES {nees:.2}, {:.0} % inside, outlier flagged in {flagged}",
-        within * 100.0,
-        worst * 1e3,
-        inside * 100.0
+        "12 touches, one 10 mm off, 48 seeds: outvoted {outvoted}, reported contradictory {reported}, broad but honest {broad}, confidently wrong {wrong}; outvoted when it is touch 7–12: {late} of 24"
     );
-    assert!(within >= 0.95, "{within}");
+    assert_eq!(wrong, 0);
+    assert_eq!(late, 24);
 }
 
 #[path = "common/runs.rs"]
@@ -284,6 +297,7 @@ fn touch_localize_in_the_sim_is_accurate_and_honest() {
             rotation_error: d["true_error_rad"].as_f64().expect("truth"),
             nees: d["true_nees"].as_f64().expect("truth"),
             outliers: 0,
+            contradictory: false,
         });
     }
     for (seed, r) in runs.iter().enumerate() {

@@ -33,7 +33,8 @@
 //! From a ball of radius δ₀ (4σ), each stage zooms the radius by 2^(−1/6),
 //! covers the surviving neighbourhoods evenly (each new sample is tested
 //! against the neighbourhoods of the survivors before it), weighs the
-//! samples by the likelihood annealed to `τ = (δ/δ*)²`, and prunes by
+//! samples by the likelihood annealed to `τ = (δ/δ*)²` (its σ tempered to
+//! the neighbourhood's radius), and prunes by
 //! resampling, duplicates dropped. `δ*` is the scale at which the probe's
 //! noise is resolved, `σ_p` over the prior's largest translation σ, or
 //! coarser ([`ScalingSeries::precision_m`]) when the polish can take over.
@@ -349,9 +350,9 @@ impl Default for ScalingSeries {
         ScalingSeries {
             per_neighbourhood: 6,
             region_sigmas: 4.0,
-            max_samples: 4000,
+            max_samples: 3000,
             posterior_particles: 2000,
-            precision_m: 0.1e-3,
+            precision_m: 0.3e-3,
         }
     }
 }
@@ -388,6 +389,23 @@ pub struct TouchEstimate {
     /// The mass the series' last stage put more than 5σ (of the posterior)
     /// from its mode: another pose that explains the readings.
     pub other_mode_mass: f64,
+}
+
+impl TouchEstimate {
+    /// The readings judged wrong contacts.
+    pub fn outliers(&self) -> usize {
+        self.readings.iter().filter(|r| r.outlier).count()
+    }
+
+    /// More than one reading is judged a wrong contact: the touches
+    /// contradict each other, and the estimate is not to be trusted. (One
+    /// wrong contact among redundant touches is outvoted; an early one,
+    /// before the touches constrain its direction twice, can mislead the
+    /// planner, and then later touches disagree with it: measured, 40
+    /// seeds in `tests/touch.rs`.)
+    pub fn is_contradictory(&self) -> bool {
+        self.outliers() > 1
+    }
 }
 
 /// Why no estimate could be made.
@@ -605,7 +623,9 @@ pub fn localize_from<R: Rng + ?Sized>(
         let tau = if final_stage {
             1.0
         } else {
-            (next / delta_star).powi(2).max(1.0)
+            // The likelihood tempered to a σ of the neighbourhood's
+            // radius (in metres, through the prior's scale).
+            (next * prior_scale / model.sigma_position).powi(2).max(1.0)
         };
         let log_w = weigh(&samples, tau, final_stage);
         evaluations += samples.len();
@@ -634,7 +654,7 @@ pub fn localize_from<R: Rng + ?Sized>(
         |pose: &Isometry3<f64>| white.log_prior(pose) + model.log_likelihood(pose, readings, 1.0);
     let polished: Vec<(Isometry3<f64>, Matrix6<f64>)> = std::iter::once(best)
         .chain(starts.iter().copied())
-        .map(|start| polish(&white, model, readings, start, None, polish_tau))
+        .map(|start| polish(&white, model, readings, start, (None, None), polish_tau))
         .collect();
     let scores: Vec<f64> = polished.iter().map(|(p, _)| log_posterior(p)).collect();
     let winner = (0..polished.len())
@@ -780,11 +800,10 @@ fn polish(
     model: &ProximityModel,
     readings: &[TouchReading],
     start: Isometry3<f64>,
-    fixed: Option<(&[f64], &[usize])>,
+    fixed: (Option<&[f64]>, Option<&[usize]>),
     tau0: f64,
 ) -> (Isometry3<f64>, Matrix6<f64>) {
-    let fixed_weights = fixed.map(|f| f.0);
-    let faces = fixed.map(|f| f.1);
+    let (fixed_weights, faces) = fixed;
     let cap2 = model.outlier_distance * model.outlier_distance;
     let stacked = |pose: &Isometry3<f64>, weights: &[f64]| -> DVector<f64> {
         let mut r = model.residuals(pose, readings, weights, faces);
@@ -801,8 +820,21 @@ fn polish(
         }
         readings
             .iter()
-            .map(|reading| {
-                let d2 = model.reading_distance2(pose, reading);
+            .enumerate()
+            .map(|(i, reading)| {
+                let d2 = match (reading, faces.and_then(|f| f.get(i))) {
+                    (TouchReading::Contact { centre, normal }, Some(&f)) => {
+                        let inverse = pose.inverse();
+                        model
+                            .face_distance2(
+                                f,
+                                &(inverse * centre).coords,
+                                &(inverse.rotation * normal.into_inner()),
+                            )
+                            .0
+                    }
+                    _ => model.reading_distance2(pose, reading),
+                };
                 1.0 / (1.0 + ((d2 / tau - cap2) / 2.0).min(700.0).exp())
             })
             .collect()
@@ -1321,7 +1353,10 @@ impl TouchSession {
         // Each contact on the face it was planned for (a planning belief
         // with few readings must not explain one by turning the part until
         // another face is nearer); contacts the gate turned away do not
-        // count.
+        // count. (Weighing them robustly instead, as the final estimate
+        // does, was tried: with one reading per direction nothing outvotes
+        // anything, and over 200 sim seeds it lost the top face's touch in
+        // one run of six.)
         let faces: Vec<usize> = self.plans.iter().map(|p| p.face).collect();
         let weights: Vec<f64> = self
             .innovations
@@ -1339,7 +1374,7 @@ impl TouchSession {
             &self.setting.model,
             &self.readings,
             *self.belief.mean(),
-            Some((&weights, &faces)),
+            (Some(&weights), Some(&faces)),
             1.0,
         );
         if let Some(cov) = hessian.try_inverse() {

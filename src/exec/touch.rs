@@ -289,6 +289,17 @@ pub(super) fn touch(
         details["true_error_rad"] = json!(rot.norm());
         details["true_nees"] = json!(nees);
     }
+    if estimate.is_contradictory() {
+        result.outcome = StepOutcome::MeasurementInconsistent {
+            detail: format!(
+                "{} of the {} touches of `{name}` are more than {OUTLIER_SIGMAS}σ from the best pose: the touches contradict each other (a wrong contact misled the plan, or the part is not the box declared)",
+                estimate.outliers(),
+                readings.len()
+            ),
+        };
+        result.details = details;
+        return Ok(result);
+    }
     result.details = details;
     ctx.store.set(
         &name,
