@@ -262,6 +262,7 @@ pub(super) fn touch(
         ));
     }
     let sd = |i: usize| estimate.gaussian.cov()[(i, i)].sqrt();
+    let psd = |i: usize| prior.cov()[(i, i)].sqrt();
     let mut details = json!({
         "touches": records,
         "contacts": contacts,
@@ -274,6 +275,8 @@ pub(super) fn touch(
         "compute_s": compute_s,
         "sigma_rot_rad": [sd(0), sd(1), sd(2)],
         "sigma_trans_m": [sd(3), sd(4), sd(5)],
+        "prior_sigma_rot_rad": [psd(0), psd(1), psd(2)],
+        "prior_sigma_trans_m": [psd(3), psd(4), psd(5)],
     });
     if let Some(truth) = ctx.cell.truth().and_then(|t| t.part_in_base(&name)) {
         let mean = estimate.gaussian.mean();
