@@ -984,6 +984,28 @@ pub struct TouchPlan {
     pub information: f64,
 }
 
+/// The height (base z) of the highest corner of a box with half-extents
+/// `half` at `pose`.
+///
+/// ```
+/// use nalgebra::{Isometry3, Vector3};
+/// use sigmatask::estimate::touch::highest_corner;
+/// let standing = Isometry3::translation(0.5, 0.0, 0.055);
+/// assert!((highest_corner(&standing, &Vector3::new(0.01, 0.025, 0.055)) - 0.11).abs() < 1e-12);
+/// ```
+pub fn highest_corner(pose: &Isometry3<f64>, half: &Vector3<f64>) -> f64 {
+    (0..8)
+        .map(|i| {
+            let corner = Vector3::new(
+                if i & 1 == 0 { half.x } else { -half.x },
+                if i & 2 == 0 { half.y } else { -half.y },
+                if i & 4 == 0 { half.z } else { -half.z },
+            );
+            (pose * Point3::from(corner)).z
+        })
+        .fold(f64::NEG_INFINITY, f64::max)
+}
+
 /// The direction to approach a face whose outward normal is `n` (base
 /// frame): vertical for a face within 25° of looking up, horizontal for
 /// one within 25° of looking sideways, `−n` otherwise.
@@ -1052,17 +1074,7 @@ fn plan_judged(
     let cov = belief.cov();
     let h = model.half_extents;
     let r = model.tip_radius;
-    let top = (0..8)
-        .map(|i| {
-            let corner = Vector3::new(
-                if i & 1 == 0 { h.x } else { -h.x },
-                if i & 2 == 0 { h.y } else { -h.y },
-                if i & 4 == 0 { h.z } else { -h.z },
-            );
-            (mean * Point3::from(corner)).z
-        })
-        .fold(f64::NEG_INFINITY, f64::max)
-        + setting.stand_out;
+    let top = highest_corner(mean, &h) + setting.stand_out;
     let mut best: Option<TouchPlan> = None;
     let mut best_expected = f64::NEG_INFINITY;
     const GRID: usize = 7;

@@ -41,6 +41,29 @@ impl StepResult {
     }
 }
 
+/// A part's belief in the base as a Gaussian, for a step (`verb`) the
+/// checker only lets through when it is there: its absence is an internal
+/// error.
+pub(super) fn in_base(
+    ctx: &mut Context<'_>,
+    name: &str,
+    verb: &str,
+    result: &mut StepResult,
+) -> Result<PoseGaussian, ExecError> {
+    let fit = ctx.config.fit.clone();
+    let Some((frame, belief)) = ctx.store.as_gaussian(name, &fit, &mut result.log) else {
+        return Err(ExecError::Internal(format!(
+            "{verb} of {name}, which has no belief"
+        )));
+    };
+    if frame != Frame::Base {
+        return Err(ExecError::Internal(format!(
+            "{verb} of {name}, which is held"
+        )));
+    }
+    Ok(belief)
+}
+
 /// `locate PART via CAMERA`: the camera's pose estimate composed with the
 /// camera's pose in the base (hand-eye), first order.
 pub(super) fn locate(
@@ -367,17 +390,8 @@ pub(super) fn grasp(
     let geometry = ctx.geometry[part].clone();
     let name = geometry.name.clone();
     let mut result = StepResult::new(vec![name.clone()]);
+    let located = in_base(ctx, &name, "grasp", &mut result)?;
     let fit = ctx.config.fit.clone();
-    let Some((frame, located)) = ctx.store.as_gaussian(&name, &fit, &mut result.log) else {
-        return Err(ExecError::Internal(format!(
-            "grasp of {name}, which has no belief"
-        )));
-    };
-    if frame != Frame::Base {
-        return Err(ExecError::Internal(format!(
-            "grasp of {name}, which is held"
-        )));
-    }
     let gripper = &ctx.description.gripper;
     let pad_width = gripper.pad_width_m;
     let tool = grasp_pose(located.mean(), &geometry.size, pad_width);

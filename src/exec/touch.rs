@@ -17,7 +17,7 @@ use crate::belief::{CorrelatedPose, so3};
 use crate::cell::{FeatureShape, GuardedMove, GuardedOutcome, StopCondition};
 use crate::estimate::touch::{
     FACE_NAMES, Keepout, ProximityModel, ScalingSeries, TouchReading, TouchSession, TouchSetting,
-    localize_from,
+    highest_corner, localize_from,
 };
 use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3, Vector6};
 use serde_json::json;
@@ -46,17 +46,7 @@ pub(super) fn touch(
     let geometry = ctx.geometry[part].clone();
     let name = geometry.name.clone();
     let mut result = StepResult::new(vec![name.clone()]);
-    let fit = ctx.config.fit.clone();
-    let Some((frame, located)) = ctx.store.as_gaussian(&name, &fit, &mut result.log) else {
-        return Err(ExecError::Internal(format!(
-            "touch localize of {name}, which has no belief"
-        )));
-    };
-    if frame != Frame::Base {
-        return Err(ExecError::Internal(format!(
-            "touch localize of {name}, which is held"
-        )));
-    }
+    let located = super::steps::in_base(ctx, &name, "touch localize", &mut result)?;
     let probe = ctx.description.probe.clone();
     let model = ProximityModel {
         half_extents: geometry.size / 2.0,
@@ -327,18 +317,7 @@ fn stowed(
 /// The highest point (base z) of any part believed in the base, at 3σ.
 fn safe_height(ctx: &Context<'_>, prior: &CorrelatedPose, size: &Vector3<f64>) -> f64 {
     let top = |mean: &Isometry3<f64>, size: &Vector3<f64>, sigma_z: f64| {
-        let h = size / 2.0;
-        (0..8)
-            .map(|i| {
-                let corner = Vector3::new(
-                    if i & 1 == 0 { h.x } else { -h.x },
-                    if i & 2 == 0 { h.y } else { -h.y },
-                    if i & 4 == 0 { h.z } else { -h.z },
-                );
-                (mean * Point3::from(corner)).z
-            })
-            .fold(f64::NEG_INFINITY, f64::max)
-            + 3.0 * sigma_z
+        highest_corner(mean, &(size / 2.0)) + 3.0 * sigma_z
     };
     let mut highest = top(prior.mean(), size, prior.cov()[(5, 5)].sqrt() + 1e-3);
     for (other, belief) in ctx.store.iter() {
