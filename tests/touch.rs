@@ -281,7 +281,17 @@ fn touch_localize_in_the_sim_is_accurate_and_honest() {
         .iter()
         .filter(|t| t.steps[1].details["series_mode"].as_bool() == Some(true))
         .count();
-    println!("the series' own mode won in {series} of 200 (else the planner's)");
+    let rivals = traces
+        .iter()
+        .filter(|t| {
+            t.steps[1].details["rival_nats"]
+                .as_f64()
+                .is_some_and(|g| g < 3.0)
+        })
+        .count();
+    println!(
+        "the series' own mode won in {series} of 200 (else the planner's); a rival pose within 3 nats in {rivals}"
+    );
     let mut runs = Vec::new();
     for trace in &traces {
         let step = &trace.steps[1];

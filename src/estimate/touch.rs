@@ -386,9 +386,10 @@ pub struct TouchEstimate {
     /// The mode came from the series (`false`: from one of the extra
     /// starts, the series having settled elsewhere).
     pub series_mode: bool,
-    /// The mass the series' last stage put more than 5σ (of the posterior)
-    /// from its mode: another pose that explains the readings.
-    pub other_mode_mass: f64,
+    /// How much less likely (nats of log-posterior) the best rival pose
+    /// is: of the series' best samples polished, the best that ends more
+    /// than 5σ from the mode. `None`: every one ended at the mode.
+    pub rival_nats: Option<f64>,
 }
 
 impl TouchEstimate {
@@ -674,19 +675,36 @@ pub fn localize_from<R: Rng + ?Sized>(
         .unwrap_or_else(|| *prior.cov());
 
     // The series' mass far from the mode: a second explanation.
-    let other_mode_mass = {
+    // Another explanation: the series' best samples, polished each; a
+    // result more than 5σ (of the posterior) from the mode that is nearly
+    // as likely is a rival pose the touches cannot rule out.
+    let rival_nats = {
         let inv = cov.try_inverse().unwrap_or_else(Matrix6::zeros);
-        let max = log_w.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
-        let (mut far, mut total) = (0.0, 0.0);
-        for (z, lw) in samples.iter().zip(&log_w) {
-            let w = (lw - max).exp();
-            let d = tangent(&map, &white.pose(z));
-            total += w;
-            if (d.transpose() * inv * d)[0] > 25.0 {
-                far += w;
-            }
-        }
-        if total > 0.0 { far / total } else { 0.0 }
+        let mut order: Vec<usize> = (0..samples.len()).collect();
+        order.sort_by(|&a, &b| log_w[b].total_cmp(&log_w[a]));
+        let best_score = log_posterior(&map);
+        order
+            .iter()
+            .take(RIVAL_CANDIDATES)
+            .map(|&i| {
+                polish(
+                    &white,
+                    model,
+                    readings,
+                    white.pose(&samples[i]),
+                    (None, None),
+                    polish_tau,
+                )
+                .0
+            })
+            .filter(|pose| {
+                let d = tangent(&map, pose);
+                (d.transpose() * inv * d)[0] > 25.0
+            })
+            .map(|pose| best_score - log_posterior(&pose))
+            .fold(None, |acc: Option<f64>, gap| {
+                Some(acc.map_or(gap, |a| a.min(gap)))
+            })
     };
 
     // Importance sampling from an inflated Laplace approximation.
@@ -742,7 +760,7 @@ pub fn localize_from<R: Rng + ?Sized>(
         stages,
         evaluations,
         effective_sample_size,
-        other_mode_mass,
+        rival_nats,
         series_mode,
     })
 }
@@ -959,6 +977,9 @@ pub struct TouchSetting {
     /// keeps clear of them too.
     pub stand_out: f64,
 }
+
+/// The series' best samples polished in search of a rival pose.
+const RIVAL_CANDIDATES: usize = 6;
 
 /// Added to a contact's expected spread before it is gated (m): the
 /// planner's linear prediction is no better than this.

@@ -29,6 +29,8 @@ const TABLE_Z: f64 = 0.0;
 const SAFE_CLEARANCE: f64 = 0.02;
 /// Free travel before the expected contact, beyond 3σ (m).
 const TOUCH_CLEARANCE: f64 = 0.003;
+/// A rival pose less than this much less likely (nats) is reported.
+const RIVAL_NATS: f64 = 3.0;
 /// A reading this many σ from the model is a wrong contact.
 const OUTLIER_SIGMAS: f64 = 5.0;
 
@@ -245,10 +247,9 @@ pub(super) fn touch(
             ));
         }
     }
-    if estimate.other_mode_mass > 0.05 {
+    if let Some(gap) = estimate.rival_nats.filter(|g| *g < RIVAL_NATS) {
         result.log.approximations.push(format!(
-            "{name}: another pose explains the touches ({:.0} % of the series' mass beyond 5σ); the belief keeps the most likely",
-            estimate.other_mode_mass * 100.0
+            "{name}: another pose explains the touches nearly as well ({gap:.1} nats less likely); the belief keeps the most likely"
         ));
     }
     let sd = |i: usize| estimate.gaussian.cov()[(i, i)].sqrt();
@@ -260,7 +261,7 @@ pub(super) fn touch(
         "stages": estimate.stages,
         "evaluations": estimate.evaluations,
         "effective_sample_size": estimate.effective_sample_size,
-        "other_mode_mass": estimate.other_mode_mass,
+        "rival_nats": estimate.rival_nats,
         "series_mode": estimate.series_mode,
         "compute_s": compute_s,
         "sigma_rot_rad": [sd(0), sd(1), sd(2)],
