@@ -72,7 +72,7 @@ fn cli_run_prints_the_table_and_writes_the_json() {
 
 #[test]
 fn cli_run_refuses_what_it_cannot_run_with_exit_status_2() {
-    let (code, stdout, _) = sigmatask(&["run", "tasks/double_pin.task"]);
+    let (code, stdout, _) = sigmatask(&["run", "tests/data/refused/three_pins.task"]);
     assert_eq!(code, 2);
     assert!(
         stdout.contains("sigmatask::exec::not_available"),

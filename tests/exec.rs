@@ -156,7 +156,9 @@ fn steps_whose_estimators_have_not_landed_are_refused_before_anything_moves() {
                 .unwrap_or("")
         })
         .collect();
-    assert_eq!(refused, vec!["insert"]);
+    // Every step of the paper's double-pin task runs in this build; the
+    // rotation search is decided at run time, from the beliefs.
+    assert!(refused.is_empty(), "{refused:?}");
 }
 
 #[test]

@@ -23,6 +23,70 @@ fn compiled(relative: &str) -> sigmatask::Compiled {
 }
 
 #[test]
+fn double_pin_runs_end_to_end_in_the_sim() {
+    // Seed 10 is one whose holes the single pin's 0.7 mm spacing passed over.
+    let compiled = compiled("tasks/double_pin.task");
+    let task = compiled.task.as_ref().expect("checks");
+    let seed = 10;
+    let mut cell = sigmatask::cell::open(&compiled.cell, seed).expect("opens");
+    let config = ExecConfig {
+        seed,
+        ..Default::default()
+    };
+    let trace = run(task, &compiled.cell, &mut cell, &config).expect("runs");
+    assert_eq!(trace.outcome, RunOutcome::Succeeded, "{}", trace.table());
+    let insert = trace.steps.last().expect("the insertion");
+    let second = &insert.details["second_pin"];
+    let reach = second["reach_m"].as_f64().expect("reach");
+    assert!(reach < 0.5e-3, "{reach}");
+    // The truth's misalignment lies inside the bound.
+    let truth = second["true_misalignment_m"]
+        .as_array()
+        .expect("the sim knows");
+    let t = (truth[0].as_f64().unwrap().powi(2) + truth[1].as_f64().unwrap().powi(2)).sqrt();
+    assert!(t < reach, "{t} vs {reach}");
+}
+
+#[test]
+fn a_rotation_the_clearance_cannot_absorb_is_refused_before_moving() {
+    // The rough camera's 5° and no touch: the second pin could be far from
+    // its hole when the first is found; the rotation search is not in this
+    // build, and the step says so before the part moves.
+    let source = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("tasks/double_pin.task"),
+    )
+    .expect("task")
+    .replace("touch localize obj1 touches=6\n", "");
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tasks/double_pin.task");
+    let cell = Path::new(env!("CARGO_MANIFEST_DIR")).join("tasks/cells/rough_camera.toml");
+    let compiled = sigmatask::compile_in(&source, Some(&path), Some(&cell));
+    let task = compiled.task.as_ref().expect("checks");
+    let mut sim = sigmatask::cell::open(&compiled.cell, 2).expect("opens");
+    let trace = run(
+        task,
+        &compiled.cell,
+        &mut sim,
+        &ExecConfig {
+            seed: 2,
+            ..Default::default()
+        },
+    )
+    .expect("runs");
+    let insert = trace.steps.last().expect("steps");
+    assert_eq!(insert.verb, "insert");
+    match &insert.outcome {
+        StepOutcome::NotAvailable { what } => assert!(what.contains("rotation search"), "{what}"),
+        other => panic!("{other:?}"),
+    }
+    assert!(
+        insert.details["second_pin"]["reach_m"]
+            .as_f64()
+            .expect("reach")
+            > 0.5e-3
+    );
+}
+
+#[test]
 fn single_pin_runs_end_to_end_in_the_sim() {
     let compiled = compiled("tasks/single_pin.task");
     let task = compiled.task.as_ref().expect("checks");

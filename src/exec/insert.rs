@@ -128,12 +128,23 @@ pub(super) fn insert(ctx: &mut Context<'_>, insert: &Insert) -> Result<StepResul
     let Some(pair) = insert.pairs.first() else {
         return Err(ExecError::Internal("an insertion without features".into()));
     };
-    if insert.pairs.len() > 1 {
+    if insert.pairs.len() > 2 {
         result.outcome = StepOutcome::NotAvailable {
-            what: "the second pin's rotation search (pins=2)".to_string(),
+            what: format!(
+                "insertion of {} pins at once (two at most)",
+                insert.pairs.len()
+            ),
         };
         return Ok(result);
     }
+    // A second pair: its features, and the bound of the rotation search.
+    let second = match insert.pairs.get(1) {
+        Some(p) => match (moving.features.get(p.moving), target.features.get(p.target)) {
+            (Some(m), Some(t)) => Some((feature_end(m).0, feature_end(t).0)),
+            _ => return Err(ExecError::Internal("a feature index out of range".into())),
+        },
+        None => None,
+    };
     let (Some(moving_feature), Some(target_feature)) = (
         moving.features.get(pair.moving),
         target.features.get(pair.target),
@@ -182,6 +193,20 @@ pub(super) fn insert(ctx: &mut Context<'_>, insert: &Insert) -> Result<StepResul
     let held_mean = tool * held_gaussian.mean();
     let opening = held_mean.rotation * (Vector3::z() * moving_out);
     let align = turning(&opening, &(-axis));
+    // With two pairs, also turn about the axis so that the line between the
+    // held features lies over the line between the target's.
+    let align = match &second {
+        Some((moving2, target2)) => {
+            let flat = |v: Vector3<f64>| v - axis * axis.dot(&v);
+            let held_line = flat(align * (held_mean.rotation * (moving2 - moving_point)));
+            let target_line = flat(target_mean.rotation * (target2 - target_point));
+            let angle = axis
+                .dot(&held_line.cross(&target_line))
+                .atan2(held_line.dot(&target_line));
+            UnitQuaternion::from_axis_angle(&Unit::new_normalize(axis), angle) * align
+        }
+        None => align,
+    };
     let rotation = align * tool.rotation;
     let point_now = held_mean * Point3::from(moving_point);
     let point_turned =
@@ -228,11 +253,19 @@ pub(super) fn insert(ctx: &mut Context<'_>, insert: &Insert) -> Result<StepResul
         }
     };
     let (mut offsets, mut heights) = (Vec::with_capacity(n), Vec::with_capacity(n));
+    // With two pairs: where the second held feature lies from the second
+    // target feature once the first pair is aligned.
+    let mut misalignments = Vec::new();
     for ((t, g), p) in tools.poses().iter().zip(&targets).zip(&parts) {
         let q = g.inverse() * (t * p * Point3::from(moving_point));
         let d = q.coords - target_point;
         offsets.push(Vector2::new(d.x, d.y));
         heights.push(d.z * target_out);
+        if let Some((moving2, target2)) = &second {
+            let q2 = g.inverse() * (t * p * Point3::from(*moving2));
+            let d2 = q2.coords - target2;
+            misalignments.push(Vector2::new(d2.x - d.x, d2.y - d.y));
+        }
     }
     let mean: Vector2<f64> = offsets.iter().sum::<Vector2<f64>>() / n as f64;
     let cov = offsets
@@ -255,6 +288,61 @@ pub(super) fn insert(ctx: &mut Context<'_>, insert: &Insert) -> Result<StepResul
         let q = b.inverse() * (at_contact * Point3::from(moving_point));
         Some(Vector2::new(q.x - target_point.x, q.y - target_point.y))
     });
+
+    // With two pairs, the pattern searches for the first; the second must
+    // then be within its clearance of its hole, over ±kσ of the rotation
+    // belief about the first's axis. A wider rotation needs a search about
+    // that axis, which this build does not have: said before anything moves.
+    let second_pin = if let Some((moving2, target2)) = &second {
+        let m = misalignments.len().max(1) as f64;
+        let mean2: Vector2<f64> = misalignments.iter().sum::<Vector2<f64>>() / m;
+        let cov2 = misalignments
+            .iter()
+            .map(|o| (o - mean2) * (o - mean2).transpose())
+            .sum::<Matrix2<f64>>()
+            / (m - 1.0).max(1.0);
+        let spacing = (target2 - target_point).xy().norm().max(1e-9);
+        let sigma2 = cov2.symmetric_eigenvalues().max().max(0.0).sqrt();
+        let k_rot = insert.rotate_bound_sigma.unwrap_or(2.0);
+        let reach = mean2.norm() + k_rot * sigma2;
+        let true2 = ctx.cell.truth().and_then(|t| {
+            let held = t.part_in_gripper(&moving.name)?;
+            let b = t.part_in_base(&target.name)?;
+            let at_contact = contact_tool * held;
+            let q1 = b.inverse() * (at_contact * Point3::from(moving_point));
+            let q2 = b.inverse() * (at_contact * Point3::from(*moving2));
+            let (d1, d2) = (q1.coords - target_point, q2.coords - target2);
+            Some([d2.x - d1.x, d2.y - d1.y])
+        });
+        let record = json!({
+            "misalignment_mean_m": [mean2.x, mean2.y],
+            "misalignment_sigma_m": sigma2,
+            "rotation_sigma_rad": sigma2 / spacing,
+            "rotate_bound_sigma": k_rot,
+            "reach_m": reach,
+            "true_misalignment_m": true2,
+        });
+        if reach > clearance {
+            result.details = json!({ "second_pin": record });
+            result.outcome = StepOutcome::NotAvailable {
+                what: format!(
+                    "the rotation search about the first pin's axis: with the first pin found, the second lies up to {:.2} mm ({k_rot}σ, rotation σ {:.3}°) from its hole, beyond the {:.2} mm clearance",
+                    reach * 1e3,
+                    (sigma2 / spacing).to_degrees(),
+                    clearance * 1e3
+                ),
+            };
+            return Ok(result);
+        }
+        result.log.approximations.push(format!(
+            "the second pin lies within {:.3} mm ({k_rot}σ) of its hole once the first is found, inside the {:.2} mm clearance: no rotation search is needed",
+            reach * 1e3,
+            clearance * 1e3
+        ));
+        Some(record)
+    } else {
+        None
+    };
 
     // 3. Region and pattern.
     let options = &insert.search;
@@ -351,6 +439,9 @@ pub(super) fn insert(ctx: &mut Context<'_>, insert: &Insert) -> Result<StepResul
             .map(|p| [p.x, p.y])
             .collect::<Vec<_>>(),
     });
+    if let Some(record) = second_pin {
+        details["second_pin"] = record;
+    }
     if let Some(q) = truth {
         let d = q - mean;
         let nees = cov.try_inverse().map(|inv| (d.transpose() * inv * d)[0]);

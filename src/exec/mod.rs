@@ -72,8 +72,8 @@ pub fn unavailable_reason(kind: &StepKind) -> Option<&'static str> {
         | StepKind::Grasp { .. }
         | StepKind::Calibrate { .. }
         | StepKind::Touch { .. } => None,
-        StepKind::Insert(insert) if insert.pairs.len() > 1 => {
-            Some("the second pin's rotation search (pins=2)")
+        StepKind::Insert(insert) if insert.pairs.len() > 2 => {
+            Some("insertion of more than two pins at once")
         }
         StepKind::Insert(_) => None,
     }
@@ -277,8 +277,6 @@ pub fn run(
         let cell_start = ctx.cell.now();
         let wall_start = Instant::now();
         ctx.cell_wall = 0.0;
-        let subjects_of =
-            |parts: &[usize]| parts.iter().map(|&p| task.parts[p].name.clone()).collect();
         let result = match &step.kind {
             StepKind::Locate {
                 part,
@@ -297,10 +295,6 @@ pub fn run(
                 touches,
                 particles,
             } => touch::touch(&mut ctx, *part, *touches, *particles)?,
-            StepKind::Insert(insert) if insert.pairs.len() > 1 => steps::not_available(
-                subjects_of(&[insert.moving, insert.target]),
-                unavailable_reason(&step.kind).unwrap_or("this step"),
-            ),
             StepKind::Insert(insert) => insert::insert(&mut ctx, insert)?,
             StepKind::Calibrate { camera, pairs } => steps::calibrate(&mut ctx, camera, *pairs)?,
         };

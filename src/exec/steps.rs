@@ -529,15 +529,6 @@ pub(super) fn grasp(
     Ok(result)
 }
 
-/// A step whose estimator has not landed in this build.
-pub(super) fn not_available(subjects: Vec<String>, what: &str) -> StepResult {
-    let mut result = StepResult::new(subjects);
-    result.outcome = StepOutcome::NotAvailable {
-        what: what.to_string(),
-    };
-    result
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
