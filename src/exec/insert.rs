@@ -17,8 +17,9 @@
 //!    (`[search] capture_ratio` × the clearance).
 //! 4. **Motion.** Lift clear, move above, descend to contact (guarded),
 //!    follow the pattern pressing with `force` until the depth drops (the
-//!    hole is found) or the path or `timeout` runs out, then push to depth
-//!    with the wrist re-centred where the hand is.
+//!    hole is found) or the path or `timeout` runs out (a pattern passed
+//!    without a drop is followed once more, half a spacing across), then
+//!    push to depth with the wrist re-centred where the hand is.
 
 use super::steps::StepResult;
 use super::store::{CameraLink, PartBelief, Representation};
@@ -514,7 +515,19 @@ pub(super) fn insert(ctx: &mut Context<'_>, insert: &Insert) -> Result<StepResul
             let shift = target_mean.rotation * Vector3::new(q.x, q.y, 0.0);
             Point3::from(centre - shift)
         };
-        let waypoints: Vec<Point3<f64>> = pattern.waypoints.iter().map(lateral).collect();
+        // The pattern, then once more half a spacing across its minor axis
+        // (its arms between the first pass's): whether a pass drops into
+        // the hole is chance near the edge of the capture band (the press
+        // sticks and slips), and a second chance there costs only the runs
+        // that need it.
+        let across = Vector2::new(-region.angle.sin(), region.angle.cos()) * (w / 2.0);
+        let passes: Vec<Vector2<f64>> = pattern
+            .waypoints
+            .iter()
+            .copied()
+            .chain(pattern.waypoints.iter().map(|q| q + across))
+            .collect();
+        let waypoints: Vec<Point3<f64>> = passes.iter().map(lateral).collect();
         let catch = CATCH_FRACTION * ctx.description.limits.max_force_n;
         let t0 = ctx.cell.now();
         let mut from = 0;
@@ -578,7 +591,8 @@ pub(super) fn insert(ctx: &mut Context<'_>, insert: &Insert) -> Result<StepResul
             }
         };
         search_time = ctx.cell.now() - t0;
-        let prefix = &pattern.waypoints[..(reached + 1).min(pattern.waypoints.len())];
+        let prefix = &passes[..(reached + 1).min(passes.len())];
+        details["second_pass"] = json!(reached >= pattern.waypoints.len());
         let path_length: f64 = prefix.windows(2).map(|p| (p[1] - p[0]).norm()).sum();
         details["search_time_s"] = json!(search_time);
         details["path_length_m"] = json!(path_length);
