@@ -22,18 +22,21 @@ fn compiled(relative: &str) -> sigmatask::Compiled {
     compiled
 }
 
-#[test]
-fn double_pin_runs_end_to_end_in_the_sim() {
-    // Seed 10 is one whose holes the single pin's 0.7 mm spacing passed over.
-    let compiled = compiled("tasks/double_pin.task");
+/// A compiled task's run in its sim cell with `seed`.
+fn run_in_sim(compiled: &sigmatask::Compiled, seed: u64) -> sigmatask::exec::Trace {
     let task = compiled.task.as_ref().expect("checks");
-    let seed = 10;
     let mut cell = sigmatask::cell::open(&compiled.cell, seed).expect("opens");
     let config = ExecConfig {
         seed,
         ..Default::default()
     };
-    let trace = run(task, &compiled.cell, &mut cell, &config).expect("runs");
+    run(task, &compiled.cell, &mut cell, &config).expect("runs")
+}
+
+#[test]
+fn double_pin_runs_end_to_end_in_the_sim() {
+    // Seed 10 is one whose holes the single pin's 0.7 mm spacing passed over.
+    let trace = run_in_sim(&compiled("tasks/double_pin.task"), 10);
     assert_eq!(trace.outcome, RunOutcome::Succeeded, "{}", trace.table());
     let insert = trace.steps.last().expect("the insertion");
     let second = &insert.details["second_pin"];
@@ -89,14 +92,8 @@ fn a_rotation_the_clearance_cannot_absorb_is_refused_before_moving() {
 #[test]
 fn single_pin_runs_end_to_end_in_the_sim() {
     let compiled = compiled("tasks/single_pin.task");
-    let task = compiled.task.as_ref().expect("checks");
     for seed in [1, 4] {
-        let mut cell = sigmatask::cell::open(&compiled.cell, seed).expect("opens");
-        let config = ExecConfig {
-            seed,
-            ..Default::default()
-        };
-        let trace = run(task, &compiled.cell, &mut cell, &config).expect("runs");
+        let trace = run_in_sim(&compiled, seed);
         assert_eq!(trace.outcome, RunOutcome::Succeeded, "{}", trace.table());
         let insert = trace
             .steps
