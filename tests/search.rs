@@ -97,13 +97,18 @@ fn predicted_expected_lengths_match_monte_carlo_within_5_percent() {
 
 #[test]
 fn the_circular_spiral_matches_its_closed_form() {
+    // `π E[r²] / w` with the hole inside the 3σ region: in whitened
+    // coordinates |z|² is χ²₂ (exponential, mean 2) cut at 9, whose mean is
+    // 2 − 9 e^(−9/2) / (1 − e^(−9/2)); each axis has half of it.
+    let cut = (-4.5f64).exp();
+    let truncation = (2.0 - 9.0 * cut / (1.0 - cut)) / 2.0;
     for ratio in [1.0, 2.0, 4.0] {
         let cov = belief(ratio);
         let region = Ellipse::sigma(Vector2::zeros(), &cov, 3.0);
         let grid = Pattern::circular(region, W).coverage(&cov).expected_length;
-        let formula = circular_expected_length(&cov, W);
+        let formula = circular_expected_length(&cov, W) * truncation;
         assert!(
-            (grid / formula - 1.0).abs() < 0.05,
+            (grid / formula - 1.0).abs() < 0.02,
             "σ1/σ2 = {ratio}: {grid} vs {formula}"
         );
     }
@@ -111,11 +116,14 @@ fn the_circular_spiral_matches_its_closed_form() {
 
 #[test]
 fn the_fitted_pattern_beats_the_circular_one_and_stays_near_the_bound() {
+    // The targets at σ1/σ2 = 4 and 8; the rest as measured with a
+    // few per cent to spare. (The truncation to the 3σ region puts the
+    // round belief's spiral under the bound: see the closed-form test.)
     for (ratio, max_over_bound, min_speedup) in [
-        (1.0, 1.05, 0.99),
-        (2.0, 1.2, 1.05),
-        (4.0, 1.4, 1.5),
-        (8.0, 1.6, 2.5),
+        (1.0, 1.0, 0.99),
+        (2.0, 1.05, 1.15),
+        (4.0, 1.15, 1.8),
+        (8.0, 1.3, 3.0),
     ] {
         let cov = belief(ratio);
         let region = Ellipse::sigma(Vector2::zeros(), &cov, 3.0);

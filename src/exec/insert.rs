@@ -426,7 +426,7 @@ pub(super) fn insert(ctx: &mut Context<'_>, insert: &Insert) -> Result<StepResul
         "offset_cov_m2": [[cov[(0, 0)], cov[(0, 1)]], [cov[(1, 0)], cov[(1, 1)]]],
         "sigma_ratio": s1 / s2,
         "region": { "centre_m": [region.centre.x, region.centre.y], "angle_rad": region.angle, "major_m": region.major, "minor_m": region.minor },
-        "pattern": { "kind": pattern.kind, "length_m": coverage.length, "half_segment_m": pattern.half_segment, "largest_gap_m": coverage.largest_gap, "covered_mass": coverage.covered_mass },
+        "pattern": { "kind": pattern.kind, "length_m": coverage.length, "half_segment_m": pattern.half_segment, "lobe_turns": pattern.lobe_turns, "largest_gap_m": coverage.largest_gap, "covered_mass": coverage.covered_mass },
         "predicted_expected_time_s": coverage.expected_length / speed,
         "lower_bound_s": lower_bound_length(&cov, capture) / speed,
         "capture_width_m": capture,

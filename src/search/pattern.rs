@@ -6,13 +6,13 @@
 //! SIMULATION.md). Both patterns keep a constant spacing `w` between
 //! successive arms, so they leave no gap:
 //! - `circular`: an Archimedean spiral from the mean, pitch `w`;
-//! - `elliptical`: stadium loops: closed parallel curves at distances
-//!   `r = (k + ½) w` around a segment on the belief's major axis, joined by
-//!   radial steps of `w`, the segment's length fitted to the belief so the
-//!   path grows along the density's level sets. Once a loop's sides leave
-//!   the region, the two end lobes are swept one after the other in
-//!   back-and-forth arcs instead of whole loops. Where the belief is nearly
-//!   round the Archimedean spiral is kept instead (it beats rings there).
+//! - `elliptical`: a stadium spiral: a pass along a segment on the
+//!   belief's major axis, then turns `w` apart around it (parallel curves
+//!   of the segment), the segment's length fitted to the belief so the path
+//!   grows along the density's level sets. Once the turns' sides leave the
+//!   region, the two end lobes are swept in back-and-forth arcs, a few
+//!   arcs of one before crossing to the other (also fitted). Where the
+//!   belief is nearly round the Archimedean spiral is kept instead.
 //!
 //! The lower bound for any path on a Gaussian `N(μ, S)` is
 //! `E[T] ≥ 2π √det S / (w v)`; the circular spiral's expected time is
@@ -46,6 +46,10 @@ pub struct Pattern {
     pub spacing: f64,
     /// Half the length of the seed segment (m); 0 for the circular spiral.
     pub half_segment: f64,
+    /// Arcs of one end lobe swept before crossing to the other, once the
+    /// stadium's sides leave the region; `None` for one lobe after the
+    /// other (and for the circular spiral, which has no lobes).
+    pub lobe_turns: Option<usize>,
     /// The region the pattern covers.
     pub region: Ellipse,
 }
@@ -92,15 +96,46 @@ pub fn circular_expected_length(cov: &Matrix2<f64>, w: f64) -> f64 {
     std::f64::consts::PI * cov.trace() / w
 }
 
-/// Arms are laid this much closer than the capture width, so that a path
-/// sampled at `w/8` still passes within `w/2` of every point between arms.
-const SPACING_MARGIN: f64 = 0.98;
+/// Arms are laid this much closer than the capture width, a margin for
+/// rounding: coverage is judged on the polyline, so arms exactly `w` apart
+/// would leave the points midway at exactly `w/2`.
+const SPACING_MARGIN: f64 = 0.995;
+
+/// The lobe sweeps the fit chooses among: two, four or eight arcs of one
+/// end lobe before crossing to the other, or one lobe after the other.
+/// (Alternating every arc loses 1–15 % at σ1/σ2 = 4–12: each crossing is
+/// a segment's length.)
+const LOBE_TURNS: [Option<usize>; 4] = [Some(2), Some(4), Some(8), None];
 
 /// A stadium spiral of spacing `w` around the segment of half-length
 /// `half_segment` on the region's major axis, out until it covers the region.
-fn stadium(region: &Ellipse, half_segment: f64, capture_width: f64) -> Vec<Vector2<f64>> {
+///
+/// The arm's distance from the segment grows by `w` a turn, all of it
+/// round the left cap: turn n runs the right cap and the top side at
+/// `r = w n`, the left cap out from `w n` to `w (n + 1)`, the bottom side
+/// at `w (n + 1)`. Every arm lies exactly `w` outside the one a turn
+/// earlier, and the sides lie `w` apart across the segment too: the path
+/// starts with a pass along the segment itself (r = 0, the densest line
+/// first) and its first bottom side is `w` below it. (Growing a quarter of
+/// `w` in each section instead lays the first turn's sides `¾ w` apart
+/// across the segment, a band of `w/4` the length of the segment covered
+/// twice before most holes are reached; closed loops from `r = w/2` pay a
+/// radial step each turn.)
+///
+/// Once the sides of a turn no longer cross the region, only the lobes at
+/// the two ends are left: their arcs, clipped to the region grown by `w/2`,
+/// are swept back and forth, `lobe_turns` arcs of one lobe before crossing
+/// to the other (`None`: one lobe after the other).
+fn stadium(
+    region: &Ellipse,
+    half_segment: f64,
+    capture_width: f64,
+    lobe_turns: Option<usize>,
+) -> Vec<Vector2<f64>> {
+    use std::f64::consts::PI;
     let h = half_segment.max(0.0);
     let w = capture_width * SPACING_MARGIN;
+    let step = w / 8.0;
     // How far the region reaches from the segment.
     let reach = (0..720)
         .map(|i| {
@@ -110,72 +145,97 @@ fn stadium(region: &Ellipse, half_segment: f64, capture_width: f64) -> Vec<Vecto
             ((u.x - along).powi(2) + u.y * u.y).sqrt()
         })
         .fold(0.0, f64::max);
-    // Closed loops at r = (k + ½) w: the first lies w/2 from the segment on
-    // both sides, so the segment itself needs no pass of its own; each loop
-    // ends where the next begins, one radial step of w further out.
-    let loops = (reach / w - 0.5).max(0.0).ceil() as usize + 1;
-    let step = w / 8.0;
+    // Turn n's arm is at r = w n on the right cap and the top side, grows
+    // to w (n + 1) round the left cap and stays there along the bottom; the
+    // last turn needed is the first whose smallest radius is within w/2 of
+    // the reach.
+    let turns = ((reach - w / 2.0) / w).max(0.0).ceil() as usize + 1;
+    let radius = |tau: f64| {
+        let n = tau.floor();
+        w * (n + (4.0 * (tau - n) - 2.0).clamp(0.0, 1.0))
+    };
     let mut local = Vec::new();
-    // Whole loops while their sides still cross the region (|y| = r covers
-    // |y| up to r + w/2); beyond, only the caps reach into it.
-    let full = |r: f64| r - w / 2.0 < region.minor || h <= 0.0;
-    let mut k = 0;
-    while k < loops && full(w * (k as f64 + 0.5)) {
-        let r = w * (k as f64 + 0.5);
-        let mut t = 0.0;
-        while t < 4.0 {
-            local.push(stadium_point(h, r, t));
-            // Advance t so the point moves about `step`, never across a
-            // section's end (a straight's long steps would skip a cap).
-            let speed = match t as usize {
-                0 | 2 => std::f64::consts::PI * r,
+    // Whole turns while their sides cross the region: turn n's top side
+    // lies at r = w n and covers down to w n − w/2.
+    let mut n = 0;
+    while n < turns && (h <= 0.0 || w * n as f64 - w / 2.0 < region.minor) {
+        let mut tau = if n == 0 { 0.25 } else { n as f64 };
+        let end = (n + 1) as f64;
+        local.push(stadium_point(h, radius(tau), 4.0 * (tau - n as f64)));
+        while tau < end {
+            let t = 4.0 * (tau - n as f64);
+            let section = t.floor();
+            // A section's length per unit τ is four times its own length;
+            // the left cap (section 2) also grows by w.
+            let length = match section as usize {
+                0 => PI * radius(tau),
+                2 => (PI * radius(tau)).hypot(w),
                 _ => 2.0 * h,
-            }
-            .max(w / 8.0);
-            t = (t + (step / speed).min(0.25)).min(t.floor() + 1.0);
+            };
+            let d_tau = step / (4.0 * length.max(w / 8.0));
+            // Never across a section's end (a straight's long steps would
+            // skip a cap).
+            tau = (tau + d_tau).min(n as f64 + (section + 1.0) / 4.0);
+            let t = (4.0 * (tau - n as f64)).min(4.0);
+            local.push(stadium_point(h, radius(tau), t));
         }
-        k += 1;
+        n += 1;
     }
-    if k < loops {
-        // The two lobes at the ends of the major axis, one after the other:
-        // arcs of the caps clipped to the region grown by w/2, traversed
-        // back and forth. Going round whole loops here would pay for two
-        // sides of length 2h that lie outside the region, every loop.
+    if n < turns {
         let grown = Ellipse {
             major: region.major + w / 2.0,
             minor: region.minor + w / 2.0,
             centre: Vector2::zeros(),
             angle: 0.0,
         };
-        for side in [1.0f64, -1.0] {
-            let mut forward = true;
-            for j in k..loops {
-                let r = w * (j as f64 + 0.5);
-                let arc = |a: f64| Vector2::new(side * (h + r * a.cos()), r * a.sin());
-                // The arc's half-angle inside the grown region.
-                let samples = 720;
-                let reach_angle = (0..=samples)
-                    .map(|i| std::f64::consts::FRAC_PI_2 * i as f64 / samples as f64)
-                    .take_while(|&a| grown.contains(arc(a)))
-                    .last();
-                let Some(limit) = reach_angle else {
-                    break;
-                };
-                let pieces = ((2.0 * limit * r) / step).ceil().max(1.0) as usize;
-                for i in 0..=pieces {
+        // Turn j's arc on one lobe, the same radius at each angle as the
+        // spiral would have had, only the part in the grown region.
+        let arc = |right: bool, j: usize| -> Vec<Vector2<f64>> {
+            let (centre, start, base) = if right {
+                (h, -PI / 2.0, j as f64)
+            } else {
+                (-h, PI / 2.0, j as f64 + 0.5)
+            };
+            let outer = radius(base + 0.25);
+            let pieces = (PI * outer / step).ceil().max(1.0) as usize;
+            (0..=pieces)
+                .map(|i| {
                     let f = i as f64 / pieces as f64;
-                    let a = if forward {
-                        -limit + 2.0 * limit * f
-                    } else {
-                        limit - 2.0 * limit * f
-                    };
-                    local.push(arc(a));
+                    let (r, a) = (radius(base + f / 4.0), start + PI * f);
+                    Vector2::new(centre + r * a.cos(), r * a.sin())
+                })
+                .filter(|p| grown.contains(*p))
+                .collect()
+        };
+        // A bigger arc about the same centre is outside the convex region
+        // wherever a smaller one is, so each lobe ends at its first empty arc.
+        let lobe = |right: bool| -> Vec<Vec<Vector2<f64>>> {
+            (n..turns)
+                .map(|j| arc(right, j))
+                .take_while(|a| !a.is_empty())
+                .collect()
+        };
+        let lobes = [lobe(true), lobe(false)];
+        let mut next = [0usize; 2];
+        let mut side = 0;
+        let per_visit = lobe_turns.unwrap_or(usize::MAX).max(1);
+        while next[0] < lobes[0].len() || next[1] < lobes[1].len() {
+            let mut taken = 0;
+            while taken < per_visit && next[side] < lobes[side].len() {
+                let mut arc = lobes[side][next[side]].clone();
+                // Start each arc at the end nearer to where the path is.
+                if let (Some(here), Some(first), Some(last)) =
+                    (local.last(), arc.first(), arc.last())
+                    && (last - here).norm() < (first - here).norm()
+                {
+                    arc.reverse();
                 }
-                forward = !forward;
+                local.extend(arc);
+                next[side] += 1;
+                taken += 1;
             }
+            side = 1 - side;
         }
-    } else {
-        local.push(stadium_point(h, w * (loops as f64 - 0.5), 0.0));
     }
     // Straight moves between pieces, sampled like the rest.
     let mut path: Vec<Vector2<f64>> = Vec::with_capacity(local.len());
@@ -239,17 +299,37 @@ impl Pattern {
             waypoints: archimedean(&region, w),
             spacing: w,
             half_segment: 0.0,
+            lobe_turns: None,
             region,
         }
     }
 
-    /// The stadium spiral with a given half-segment.
-    pub fn stadium(region: Ellipse, half_segment: f64, w: f64) -> Pattern {
+    /// The stadium spiral with a given half-segment, sweeping `lobe_turns`
+    /// arcs of an end lobe before crossing to the other (`None`: one lobe
+    /// after the other).
+    ///
+    /// ```
+    /// use nalgebra::{Matrix2, Vector2};
+    /// use sigmatask::search::{Ellipse, Pattern};
+    /// let cov = Matrix2::new(16e-6, 0.0, 0.0, 1e-6);
+    /// let region = Ellipse::sigma(Vector2::zeros(), &cov, 3.0);
+    /// let pattern = Pattern::stadium(region, 4e-3, Some(2), 5e-4);
+    /// // It starts on the segment and leaves no gap wider than w/2.
+    /// assert!((pattern.waypoints[0] - Vector2::new(4e-3, 0.0)).norm() < 1e-9);
+    /// assert!(pattern.coverage(&cov).largest_gap <= 0.51 * 5e-4);
+    /// ```
+    pub fn stadium(
+        region: Ellipse,
+        half_segment: f64,
+        lobe_turns: Option<usize>,
+        w: f64,
+    ) -> Pattern {
         Pattern {
             kind: PatternKind::Elliptical,
-            waypoints: stadium(&region, half_segment, w),
+            waypoints: stadium(&region, half_segment, w, lobe_turns),
             spacing: w,
             half_segment,
+            lobe_turns,
             region,
         }
     }
@@ -270,46 +350,50 @@ impl Pattern {
     pub fn elliptical(region: Ellipse, cov: &Matrix2<f64>, w: f64) -> Pattern {
         // The objective on a coarser grid (w/4): it ranks segment lengths
         // the same and costs a quarter.
-        let cost = |h: f64| {
-            Pattern::stadium(region, h, w)
-                .coverage_on(cov, w / 4.0, w)
-                .expected_length
+        let cost = |pattern: &Pattern| pattern.coverage_on(cov, w / 4.0, w).expected_length;
+        let golden = (5f64.sqrt() - 1.0) / 2.0;
+        let mut best: Option<(f64, Pattern)> = None;
+        let mut keep = |pattern: Pattern| {
+            let c = cost(&pattern);
+            if best.as_ref().is_none_or(|(b, _)| c < *b) {
+                best = Some((c, pattern));
+            }
         };
+        // The segment's length by golden section at four end turns a visit,
+        // then the other lobe sweeps at that length (the best length hardly
+        // depends on them).
+        let at = |h: f64| cost(&Pattern::stadium(region, h, Some(4), w));
         let (mut lo, mut hi) = (0.0, region.major);
-        let ratio = (5f64.sqrt() - 1.0) / 2.0;
-        let (mut a, mut b) = (hi - ratio * (hi - lo), lo + ratio * (hi - lo));
-        let (mut fa, mut fb) = (cost(a), cost(b));
-        // 14 golden-section steps narrow the bracket to 0.1 % of the axis.
-        for _ in 0..14 {
+        let (mut a, mut b) = (hi - golden * (hi - lo), lo + golden * (hi - lo));
+        let (mut fa, mut fb) = (at(a), at(b));
+        // 12 golden-section steps narrow the bracket to 0.3 % of the axis.
+        for _ in 0..12 {
             if fa < fb {
                 hi = b;
                 b = a;
                 fb = fa;
-                a = hi - ratio * (hi - lo);
-                fa = cost(a);
+                a = hi - golden * (hi - lo);
+                fa = at(a);
             } else {
                 lo = a;
                 a = b;
                 fa = fb;
-                b = lo + ratio * (hi - lo);
-                fb = cost(b);
+                b = lo + golden * (hi - lo);
+                fb = at(b);
             }
         }
-        let best = if fa < fb { a } else { b };
-        let stadium = Pattern::stadium(region, best, w);
+        let h = if fa < fb { a } else { b };
+        for lobe_turns in LOBE_TURNS {
+            keep(Pattern::stadium(region, h, lobe_turns, w));
+        }
         // Where the belief is nearly round the Archimedean spiral does
-        // better than rings: keep whichever is shorter to the hole.
-        let spiral = Pattern {
+        // better: keep whichever is shorter to the hole.
+        keep(Pattern {
             kind: PatternKind::Elliptical,
             ..Pattern::circular(region, w)
-        };
-        if spiral.coverage_on(cov, w / 4.0, w).expected_length
-            < stadium.coverage_on(cov, w / 4.0, w).expected_length
-        {
-            spiral
-        } else {
-            stadium
-        }
+        });
+        best.map(|(_, pattern)| pattern)
+            .unwrap_or_else(|| Pattern::circular(region, w))
     }
 
     /// The path's length (m).
@@ -346,62 +430,90 @@ impl Pattern {
     }
 
     /// [`coverage`](Self::coverage) on a grid of the given cell size, with
-    /// the hole found within `w / 2` of the path.
+    /// the hole found within `w / 2` of the path. The path is the polyline
+    /// through the waypoints (what the tip follows), and each grid point's
+    /// first hit is exact on it: the first arc length at which the polyline
+    /// comes within `w / 2`.
     fn coverage_on(&self, cov: &Matrix2<f64>, cell: f64, w: f64) -> Coverage {
         let region = &self.region;
         let (nx, ny) = (
             (2.0 * region.major / cell).ceil() as usize + 1,
             (2.0 * region.minor / cell).ceil() as usize + 1,
         );
-        let inverse = cov.try_inverse().unwrap_or_else(Matrix2::zeros);
-        let density = |p: Vector2<f64>| {
-            let d = p - region.centre;
-            (-0.5 * (d.transpose() * inverse * d)[0]).exp()
+        // Everything in the region's own axes, where the grid is aligned.
+        let local_cov = {
+            let (c, s) = (region.angle.cos(), region.angle.sin());
+            let r = Matrix2::new(c, s, -s, c);
+            r * cov * r.transpose()
         };
-        // Grid in the region's own axes.
+        let inverse = local_cov.try_inverse().unwrap_or_else(Matrix2::zeros);
         let point = |i: usize, j: usize| {
-            region.to_plane(Vector2::new(
+            Vector2::new(
                 -region.major + i as f64 * cell,
                 -region.minor + j as f64 * cell,
-            ))
+            )
         };
+        let centre = region.to_local(region.centre);
         let mut first_hit = vec![f64::INFINITY; nx * ny];
         let mut nearest = vec![f64::INFINITY; nx * ny];
-        let reach = (w / cell).ceil() as i64 + 1;
-        let mut s = 0.0;
-        for (index, p) in self.waypoints.iter().enumerate() {
-            if index > 0 {
-                s += (p - self.waypoints[index - 1]).norm();
-            }
-            let u = region.to_local(*p);
-            let ci = ((u.x + region.major) / cell).round() as i64;
-            let cj = ((u.y + region.minor) / cell).round() as i64;
-            for di in -reach..=reach {
-                for dj in -reach..=reach {
-                    let (i, j) = (ci + di, cj + dj);
-                    if i < 0 || j < 0 || i >= nx as i64 || j >= ny as i64 {
-                        continue;
+        let capture2 = (w / 2.0).powi(2);
+        // The nearest distance is tracked out to w, enough to tell a gap.
+        let margin = w;
+        let local: Vec<Vector2<f64>> = self.waypoints.iter().map(|p| region.to_local(*p)).collect();
+        let index = |x: f64, lo: f64, n: usize| ((x - lo) / cell).clamp(0.0, (n - 1) as f64);
+        let mut s0 = 0.0;
+        let segments = local.windows(2).map(|p| (p[0], p[1])).chain(
+            // A path of one point is a segment of length zero.
+            (local.len() == 1).then(|| (local[0], local[0])),
+        );
+        for (a, b) in segments {
+            let length = (b - a).norm();
+            let along = if length > 0.0 {
+                (b - a) / length
+            } else {
+                Vector2::x()
+            };
+            let (lo, hi) = (a.inf(&b), a.sup(&b));
+            let i0 = index(lo.x - margin, -region.major, nx).floor() as usize;
+            let i1 = index(hi.x + margin, -region.major, nx).ceil() as usize;
+            let j0 = index(lo.y - margin, -region.minor, ny).floor() as usize;
+            let j1 = index(hi.y + margin, -region.minor, ny).ceil() as usize;
+            for i in i0..=i1 {
+                for j in j0..=j1 {
+                    let q = point(i, j) - a;
+                    let t = q.dot(&along);
+                    let across2 = (q.norm_squared() - t * t).max(0.0);
+                    let k = i * ny + j;
+                    let closest = t.clamp(0.0, length);
+                    let d2 = across2 + (t - closest).powi(2);
+                    if d2 < nearest[k] {
+                        nearest[k] = d2;
                     }
-                    let k = i as usize * ny + j as usize;
-                    let d = (point(i as usize, j as usize) - p).norm();
-                    nearest[k] = nearest[k].min(d);
-                    if d <= w / 2.0 && first_hit[k].is_infinite() {
-                        first_hit[k] = s;
+                    if first_hit[k].is_infinite() && d2 <= capture2 {
+                        // The first point of the segment within w/2.
+                        let entry = t - (capture2 - across2).max(0.0).sqrt();
+                        first_hit[k] = s0 + entry.max(0.0);
                     }
                 }
             }
+            s0 += length;
         }
+        let inside = |u: Vector2<f64>| {
+            (u.x / region.major.max(1e-300)).powi(2) + (u.y / region.minor.max(1e-300)).powi(2)
+                <= 1.0 + 1e-12
+        };
         let (mut weighted, mut mass, mut total, mut gap) = (0.0, 0.0, 0.0, 0.0f64);
         for i in 0..nx {
             for j in 0..ny {
-                let p = point(i, j);
-                if !region.contains(p) {
+                let u = point(i, j);
+                if !inside(u) {
                     continue;
                 }
                 let k = i * ny + j;
-                let f = density(p);
+                let d = u - centre;
+                let f = (-0.5 * (d.transpose() * inverse * d)[0]).exp();
                 total += f;
-                gap = gap.max(nearest[k]);
+                gap = gap.max(nearest[k].sqrt());
                 if first_hit[k].is_finite() {
                     weighted += f * first_hit[k];
                     mass += f;
@@ -410,7 +522,7 @@ impl Pattern {
         }
         // The region's mass under the Gaussian, from the Mahalanobis radius
         // of its boundary (exact when the region is the Gaussian's level set).
-        let boundary = region.to_plane(Vector2::new(0.0, region.minor)) - region.centre;
+        let boundary = Vector2::new(0.0, region.minor) - centre;
         let k2 = (boundary.transpose() * inverse * boundary)[0];
         Coverage {
             expected_length: if mass > 0.0 {
@@ -430,7 +542,8 @@ impl Pattern {
 
     /// The same expectation by Monte Carlo: `n` holes drawn from
     /// `N(region centre, cov)`, kept when inside the region, each searched
-    /// along the path. For validating [`coverage`](Self::coverage).
+    /// along the polyline of the waypoints (the first arc length within
+    /// `w/2`). For validating [`coverage`](Self::coverage).
     pub fn monte_carlo_length<R: Rng + ?Sized>(
         &self,
         cov: &Matrix2<f64>,
@@ -438,24 +551,35 @@ impl Pattern {
         rng: &mut R,
     ) -> f64 {
         let l = cov.cholesky().map(|c| c.l()).unwrap_or_else(Matrix2::zeros);
-        let mut cumulative = vec![0.0; self.waypoints.len()];
-        for i in 1..self.waypoints.len() {
-            cumulative[i] = cumulative[i - 1] + (self.waypoints[i] - self.waypoints[i - 1]).norm();
-        }
+        let capture2 = (self.spacing / 2.0).powi(2);
+        let first_hit = |hole: Vector2<f64>| {
+            let mut s = 0.0;
+            for p in self.waypoints.windows(2) {
+                let length = (p[1] - p[0]).norm();
+                let q = hole - p[0];
+                let t = if length > 0.0 {
+                    q.dot(&(p[1] - p[0])) / length
+                } else {
+                    0.0
+                };
+                let across2 = (q.norm_squared() - t * t).max(0.0);
+                let closest = t.clamp(0.0, length);
+                if across2 + (t - closest).powi(2) <= capture2 {
+                    return Some(s + (t - (capture2 - across2).sqrt()).max(0.0));
+                }
+                s += length;
+            }
+            None
+        };
         let (mut total, mut count) = (0.0, 0usize);
-        let capture = self.spacing / 2.0;
         for _ in 0..n {
             let z = Vector2::new(rng.sample(StandardNormal), rng.sample(StandardNormal));
             let hole = self.region.centre + l * z;
             if !self.region.contains(hole) {
                 continue;
             }
-            if let Some(i) = self
-                .waypoints
-                .iter()
-                .position(|p| (p - hole).norm() <= capture)
-            {
-                total += cumulative[i];
+            if let Some(s) = first_hit(hole) {
+                total += s;
                 count += 1;
             }
         }
