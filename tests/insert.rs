@@ -50,35 +50,36 @@ fn double_pin_runs_end_to_end_in_the_sim() {
     assert!(t < reach, "{t} vs {reach}");
 }
 
-#[test]
-fn a_rotation_the_clearance_cannot_absorb_is_refused_before_moving() {
-    // The rough camera's 5° and no touch: the second pin could be far from
-    // its hole when the first is found; the rotation search is not in this
-    // build, and the step says so before the part moves.
-    let source = std::fs::read_to_string(
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("tasks/double_pin.task"),
-    )
-    .expect("task")
-    .replace("touch localize obj1 touches=6\n", "");
+/// `tasks/double_pin.task` without its touch, in the cell `cell` (under
+/// `tasks/cells/`), run with `seed`.
+fn double_pin_untouched_in(cell: &Path, seed: u64) -> sigmatask::exec::Trace {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tasks/double_pin.task");
+    let source = std::fs::read_to_string(&path)
+        .expect("task")
+        .replace("touch localize obj1 touches=6\n", "");
+    let compiled = sigmatask::compile_in(&source, Some(&path), Some(cell));
+    assert!(
+        compiled.diagnostics.is_empty(),
+        "{:?}",
+        compiled.diagnostics
+    );
+    run_in_sim(&compiled, seed)
+}
+
+#[test]
+fn a_misalignment_no_turn_can_close_is_refused_before_moving() {
+    // The rough camera's 5° and no touch: tilted that much, the second pin
+    // can be 0.8 mm off its hole along the line between the pins, which no
+    // turn about the first pin's axis closes. The step says so before the
+    // part moves.
     let cell = Path::new(env!("CARGO_MANIFEST_DIR")).join("tasks/cells/rough_camera.toml");
-    let compiled = sigmatask::compile_in(&source, Some(&path), Some(&cell));
-    let task = compiled.task.as_ref().expect("checks");
-    let mut sim = sigmatask::cell::open(&compiled.cell, 2).expect("opens");
-    let trace = run(
-        task,
-        &compiled.cell,
-        &mut sim,
-        &ExecConfig {
-            seed: 2,
-            ..Default::default()
-        },
-    )
-    .expect("runs");
+    let trace = double_pin_untouched_in(&cell, 2);
     let insert = trace.steps.last().expect("steps");
     assert_eq!(insert.verb, "insert");
     match &insert.outcome {
-        StepOutcome::NotAvailable { what } => assert!(what.contains("rotation search"), "{what}"),
+        StepOutcome::NotAvailable { what } => {
+            assert!(what.contains("along that line"), "{what}")
+        }
         other => panic!("{other:?}"),
     }
     assert!(
@@ -87,6 +88,84 @@ fn a_rotation_the_clearance_cannot_absorb_is_refused_before_moving() {
             .expect("reach")
             > 0.5e-3
     );
+    assert!(insert.details.get("search_time_s").is_none());
+}
+
+#[test]
+fn a_rotation_search_of_too_many_turns_is_refused_with_what_would_help() {
+    // The overhead camera with 5° about the vertical: ±2σ in 1.2° steps is
+    // 17 turns of the pattern.
+    let base = Path::new(env!("CARGO_MANIFEST_DIR")).join("tasks/cells/overhead.toml");
+    let text = std::fs::read_to_string(&base).expect("cell").replace(
+        "rotation_sigma_rad = [0.003, 0.003, 0.02]",
+        "rotation_sigma_rad = [0.003, 0.003, 0.087]",
+    );
+    let cell = std::env::temp_dir().join(format!("sigmatask-wide-yaw-{}.toml", std::process::id()));
+    std::fs::write(&cell, text).expect("writes");
+    let trace = double_pin_untouched_in(&cell, 3);
+    let _ = std::fs::remove_file(&cell);
+    let insert = trace.steps.last().expect("steps");
+    match &insert.outcome {
+        StepOutcome::NotAvailable { what } => {
+            assert!(
+                what.contains("turns") && what.contains("touch localize"),
+                "{what}"
+            )
+        }
+        other => panic!("{other:?}"),
+    }
+    let turns = insert.details["second_pin"]["rotation_search"]["turns_rad"]
+        .as_array()
+        .expect("the plan")
+        .len();
+    assert!(turns > 15, "{turns}");
+}
+
+#[test]
+fn the_second_pin_is_found_by_turning_about_the_first() {
+    // Seed 21 of `tasks/double_pin_rotation.task`: obj1's true angle puts
+    // the second pin 0.9 mm off its hole once the first is found (2.1° at
+    // 24 mm), beyond what the pattern at the belief's mean catches.
+    let trace = run_in_sim(&compiled("tasks/double_pin_rotation.task"), 21);
+    assert_eq!(trace.outcome, RunOutcome::Succeeded, "{}", trace.table());
+    let insert = trace.steps.last().expect("the insertion");
+    let d = &insert.details;
+    let second = &d["second_pin"];
+    let plan = &second["rotation_search"];
+    let turns: Vec<f64> = plan["turns_rad"]
+        .as_array()
+        .expect("turns")
+        .iter()
+        .map(|t| t.as_f64().expect("angle"))
+        .collect();
+    // ±2σ of 1.15° in steps of 0.5 mm / 24 mm: five turns, the mean first,
+    // then alternately either side.
+    assert_eq!(turns.len(), 5, "{turns:?}");
+    let step = plan["step_rad"].as_f64().expect("step");
+    assert!((step - 0.5 / 24.0).abs() < 1e-9, "{step}");
+    for pair in [(1, 0), (0, 2), (3, 1), (2, 4)] {
+        assert!(
+            (turns[pair.0] - turns[pair.1] + step).abs() < 1e-9,
+            "{turns:?}"
+        );
+    }
+    let passes = plan["passes"].as_u64().expect("passes");
+    assert!(passes >= 2, "{passes}");
+    // The turn it went in at leaves the second pin within two clearances
+    // (the first may sit anywhere within its own).
+    let found = plan["found_at_turn_rad"].as_f64().expect("found");
+    let truth = second["true_misalignment_m"]
+        .as_array()
+        .expect("the sim knows");
+    // The pins lie along +y: a turn a moves the second hole by −a L in x.
+    let residual = truth[0].as_f64().expect("x") - found * 0.024;
+    assert!(residual.abs() < 1.0e-3, "{residual}");
+    // Depth reached, and the figures of the search reported.
+    let depth = d["depth_m"].as_f64().expect("depth");
+    assert!(depth + d["depth_tolerance_m"].as_f64().expect("tolerance") >= 0.03);
+    let bound = d["lower_bound_s"].as_f64().expect("bound");
+    let predicted = d["predicted_expected_time_s"].as_f64().expect("predicted");
+    assert!(bound > 0.0 && bound < predicted, "{bound} {predicted}");
 }
 
 #[test]

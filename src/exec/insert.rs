@@ -20,6 +20,23 @@
 //!    hole is found) or the path or `timeout` runs out (a pattern passed
 //!    without a drop is followed once more, half a spacing across), then
 //!    push to depth with the wrist re-centred where the hand is.
+//!
+//! With `pins=2` the part is also turned about the axis to lay the line of
+//! its features over the target's. The second feature's misalignment once
+//! the first pair is aligned is drawn with the same samples. If its
+//! `mean + kσ` (`rotate-bound`) stays within the clearance, the pattern
+//! for the first pair inserts both. Otherwise the pattern is followed at
+//! turns about the first target feature's axis ([`RotationPlan`]): the
+//! turns step the second feature's arc by at most the pattern's spacing
+//! over `±kσ` of the rotation belief about that axis, the mean first, then
+//! alternately either side. Each further turn lifts off, turns and
+//! approaches again; the pass half a spacing across comes after all the
+//! turns. Both pins have the same length here, so the first cannot be
+//! found alone (the paper tilts the part for that): each pass is a search
+//! in the offset and the turn at once, and its drop means both are in.
+//! The step refuses before moving when the misalignment along the line of
+//! the features exceeds the clearance (no turn closes it) or the plan
+//! would take more than [`MAX_TURNS`] turns.
 
 use super::steps::StepResult;
 use super::store::{CameraLink, PartBelief, Representation};
@@ -108,17 +125,121 @@ fn turning(from: &Vector3<f64>, to: &Vector3<f64>) -> UnitQuaternion<f64> {
     UnitQuaternion::rotation_between(from, to).unwrap_or_else(UnitQuaternion::identity)
 }
 
-/// The mass of `samples` within `half_width` of the path `points`.
-fn mass_near(samples: &[Vector2<f64>], points: &[Vector2<f64>], half_width: f64) -> f64 {
-    if samples.is_empty() {
-        return 0.0;
+/// At most this many turns in a rotation search: beyond, the step refuses
+/// (the search would take that many patterns), and says what would help.
+const MAX_TURNS: usize = 15;
+
+/// The turns of a rotation search about the first feature's axis. `ψ` is
+/// the second feature's angular misalignment about that axis once the
+/// first pair is aligned (the draws' `d·n / L`, `n` across the line of the
+/// features, `L` their spacing); the turns `ψⱼ = μ + j Δ` step it by `Δ`
+/// (the second feature's arc `L Δ` at most the pattern's spacing) out to
+/// `μ ± kσ`, nearest the mean first. Turning the part by `−ψⱼ` cancels
+/// `ψⱼ`.
+struct RotationPlan {
+    /// The draws' ψ (rad), in the order of the offset draws; empty for no
+    /// rotation search.
+    psi: Vec<f64>,
+    mean: f64,
+    sigma: f64,
+    step: f64,
+    k: f64,
+    /// The features' spacing (m).
+    spacing: f64,
+    /// The ψⱼ, in the order they are searched.
+    turns: Vec<f64>,
+}
+
+impl RotationPlan {
+    /// One turn of 0: no rotation search.
+    fn none() -> RotationPlan {
+        RotationPlan {
+            psi: Vec::new(),
+            mean: 0.0,
+            sigma: 0.0,
+            step: 0.0,
+            k: 0.0,
+            spacing: 1.0,
+            turns: vec![0.0],
+        }
     }
-    let r2 = half_width * half_width;
-    let near = samples
-        .iter()
-        .filter(|s| points.iter().any(|p| (*p - **s).norm_squared() <= r2))
-        .count();
-    near as f64 / samples.len() as f64
+
+    fn new(psi: &[f64], k: f64, step: f64, spacing: f64) -> RotationPlan {
+        let n = psi.len().max(1) as f64;
+        let mean = psi.iter().sum::<f64>() / n;
+        let sigma =
+            (psi.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0).max(1.0)).sqrt();
+        let step = step.max(1e-9);
+        // Cells of width Δ about the turns cover μ ± kσ.
+        let reach = ((k * sigma / step) - 0.5).ceil().max(0.0) as i64;
+        let turns = std::iter::once(0)
+            .chain((1..=reach).flat_map(|j| [j, -j]))
+            .map(|j| mean + j as f64 * step)
+            .collect();
+        RotationPlan {
+            psi: psi.to_vec(),
+            mean,
+            sigma,
+            step,
+            k,
+            spacing,
+            turns,
+        }
+    }
+
+    /// The first turn, in search order, that brings draw `i`'s second
+    /// feature within `half_width` of its mate (its arc `L |ψ − ψⱼ|`).
+    fn first_turn_of(&self, i: usize, half_width: f64) -> Option<usize> {
+        let Some(psi) = self.psi.get(i) else {
+            return Some(0);
+        };
+        self.turns
+            .iter()
+            .position(|t| self.spacing * (t - psi).abs() <= half_width)
+    }
+
+    /// The expected number of turns searched before the one that catches
+    /// the second feature within `half_width`, for a draw some turn catches.
+    fn expected_extra_passes(&self, half_width: f64) -> f64 {
+        let ranks: Vec<usize> = (0..self.psi.len())
+            .filter_map(|i| self.first_turn_of(i, half_width))
+            .collect();
+        ranks.iter().sum::<usize>() as f64 / ranks.len().max(1) as f64
+    }
+
+    /// The lower bound on the expected path length of any search of the
+    /// joint Gaussian of (offset, ψ) that sweeps `capture × capture_psi` of
+    /// it per unit length: the volume of the Mahalanobis ball through the
+    /// truth, `(4π/3) r³ √det S` with `E[r³] = 8√2/√π` for three degrees of
+    /// freedom (the 2-D bound's `π r² √det S` with `E[r²] = 2`).
+    fn lower_bound_length(&self, offsets: &[Vector2<f64>], capture: f64, capture_psi: f64) -> f64 {
+        let n = offsets.len().min(self.psi.len());
+        if n < 2 {
+            return 0.0;
+        }
+        let points: Vec<Vector3<f64>> = (0..n)
+            .map(|i| Vector3::new(offsets[i].x, offsets[i].y, self.psi[i]))
+            .collect();
+        let mean = points.iter().sum::<Vector3<f64>>() / n as f64;
+        let cov = points
+            .iter()
+            .map(|p| (p - mean) * (p - mean).transpose())
+            .sum::<nalgebra::Matrix3<f64>>()
+            / (n as f64 - 1.0);
+        let expected_cube = 8.0 * 2f64.sqrt() / std::f64::consts::PI.sqrt();
+        4.0 / 3.0 * std::f64::consts::PI * expected_cube * cov.determinant().max(0.0).sqrt()
+            / (capture * capture_psi).max(1e-300)
+    }
+
+    fn record(&self) -> serde_json::Value {
+        json!({
+            "psi_mean_rad": self.mean,
+            "psi_sigma_rad": self.sigma,
+            "bound_sigma": self.k,
+            "step_rad": self.step,
+            "turns_rad": self.turns.iter().map(|t| -t).collect::<Vec<_>>(),
+        })
+    }
 }
 
 /// `insert pin …`: see the module documentation.
@@ -292,8 +413,16 @@ pub(super) fn insert(ctx: &mut Context<'_>, insert: &Insert) -> Result<StepResul
 
     // With two pairs, the pattern searches for the first; the second must
     // then be within its clearance of its hole, over ±kσ of the rotation
-    // belief about the first's axis. A wider rotation needs a search about
-    // that axis, which this build does not have: said before anything moves.
+    // belief about the first's axis. When it is not, the pattern is
+    // repeated at turns about the first feature's axis that step the
+    // second's arc by at most the spacing, out to ±kσ (see `RotationPlan`).
+    let search = &ctx.description.search;
+    let w = insert
+        .search
+        .pitch
+        .unwrap_or(search.spacing_ratio * clearance)
+        .max(1e-5);
+    let mut turns = RotationPlan::none();
     let second_pin = if let Some((moving2, target2)) = &second {
         let m = misalignments.len().max(1) as f64;
         let mean2: Vector2<f64> = misalignments.iter().sum::<Vector2<f64>>() / m;
@@ -302,7 +431,8 @@ pub(super) fn insert(ctx: &mut Context<'_>, insert: &Insert) -> Result<StepResul
             .map(|o| (o - mean2) * (o - mean2).transpose())
             .sum::<Matrix2<f64>>()
             / (m - 1.0).max(1.0);
-        let spacing = (target2 - target_point).xy().norm().max(1e-9);
+        let line = (target2 - target_point).xy();
+        let spacing = line.norm().max(1e-9);
         let sigma2 = cov2.symmetric_eigenvalues().max().max(0.0).sqrt();
         let k_rot = insert.rotate_bound_sigma.unwrap_or(2.0);
         let reach = mean2.norm() + k_rot * sigma2;
@@ -315,7 +445,7 @@ pub(super) fn insert(ctx: &mut Context<'_>, insert: &Insert) -> Result<StepResul
             let (d1, d2) = (q1.coords - target_point, q2.coords - target2);
             Some([d2.x - d1.x, d2.y - d1.y])
         });
-        let record = json!({
+        let mut record = json!({
             "misalignment_mean_m": [mean2.x, mean2.y],
             "misalignment_sigma_m": sigma2,
             "rotation_sigma_rad": sigma2 / spacing,
@@ -324,22 +454,62 @@ pub(super) fn insert(ctx: &mut Context<'_>, insert: &Insert) -> Result<StepResul
             "true_misalignment_m": true2,
         });
         if reach > clearance {
-            result.details = json!({ "second_pin": record });
-            result.outcome = StepOutcome::NotAvailable {
-                what: format!(
-                    "the rotation search about the first pin's axis: with the first pin found, the second lies up to {:.2} mm ({k_rot}σ, rotation σ {:.3}°) from its hole, beyond the {:.2} mm clearance",
-                    reach * 1e3,
-                    (sigma2 / spacing).to_degrees(),
-                    clearance * 1e3
-                ),
+            // Along the line between the features a turn cannot help.
+            let along = line / spacing;
+            let across = Vector2::new(-along.y, along.x) * target_out;
+            let (psi, spread): (Vec<f64>, Vec<f64>) = misalignments
+                .iter()
+                .map(|d| (d.dot(&across) / spacing, d.dot(&along)))
+                .unzip();
+            let stretch = {
+                let mean = spread.iter().sum::<f64>() / m;
+                let sd = (spread.iter().map(|x| (x - mean).powi(2)).sum::<f64>()
+                    / (m - 1.0).max(1.0))
+                .sqrt();
+                mean.abs() + k_rot * sd
             };
-            return Ok(result);
+            if stretch > clearance {
+                result.details = json!({ "second_pin": record });
+                result.outcome = StepOutcome::NotAvailable {
+                    what: format!(
+                        "a search for the second pin along the line between the pins: with the first found, the second lies up to {:.2} mm ({k_rot}σ) along that line from its hole, beyond the {:.2} mm clearance, and no turn about the first pin's axis closes that",
+                        stretch * 1e3,
+                        clearance * 1e3
+                    ),
+                };
+                return Ok(result);
+            }
+            turns = RotationPlan::new(&psi, k_rot, w / spacing, spacing);
+            if turns.turns.len() > MAX_TURNS {
+                record["rotation_search"] = turns.record();
+                result.details = json!({ "second_pin": record });
+                result.outcome = StepOutcome::NotAvailable {
+                    what: format!(
+                        "a rotation search of {} turns (±{k_rot}σ = ±{:.2}° about the first pin's axis in steps of {:.2}°; at most {MAX_TURNS}): localize {} better first (e.g. `touch localize`)",
+                        turns.turns.len(),
+                        (k_rot * turns.sigma).to_degrees(),
+                        turns.step.to_degrees(),
+                        target.name
+                    ),
+                };
+                return Ok(result);
+            }
+            result.log.approximations.push(format!(
+                "the second pin lies up to {:.2} mm ({k_rot}σ) from its hole once the first is found, beyond the {:.2} mm clearance: the pattern is repeated at {} turns about the first pin's axis, {:.2}° apart, over ±{:.2}°",
+                reach * 1e3,
+                clearance * 1e3,
+                turns.turns.len(),
+                turns.step.to_degrees(),
+                (k_rot * turns.sigma).to_degrees()
+            ));
+            record["rotation_search"] = turns.record();
+        } else {
+            result.log.approximations.push(format!(
+                "the second pin lies within {:.3} mm ({k_rot}σ) of its hole once the first is found, inside the {:.2} mm clearance: no rotation search is needed",
+                reach * 1e3,
+                clearance * 1e3
+            ));
         }
-        result.log.approximations.push(format!(
-            "the second pin lies within {:.3} mm ({k_rot}σ) of its hole once the first is found, inside the {:.2} mm clearance: no rotation search is needed",
-            reach * 1e3,
-            clearance * 1e3
-        ));
         Some(record)
     } else {
         None
@@ -404,10 +574,6 @@ pub(super) fn insert(ctx: &mut Context<'_>, insert: &Insert) -> Result<StepResul
     };
     let search = &ctx.description.search;
     let capture = (search.capture_ratio * clearance).max(1e-5);
-    let w = options
-        .pitch
-        .unwrap_or(search.spacing_ratio * clearance)
-        .max(1e-5);
     let pattern = match options.spiral {
         Spiral::Circular => Pattern::circular(region, w),
         Spiral::Elliptical => Pattern::elliptical(region, &cov, w),
@@ -450,7 +616,9 @@ pub(super) fn insert(ctx: &mut Context<'_>, insert: &Insert) -> Result<StepResul
         details["true_offset_nees"] = json!(nees);
     }
 
-    // 4. Motion: lift clear, over, down to the start of the approach.
+    // 4. Motion: lift clear, over, down to the start of the approach; the
+    // pattern at each turn of the rotation plan (a single turn of 0 unless
+    // the second pin needs one), then at each again half a spacing across.
     let free = ctx.free_speed();
     let lowest_held = held_mean.translation.z - moving.size.norm() / 2.0;
     let highest_target = target_mean.translation.z
@@ -480,7 +648,39 @@ pub(super) fn insert(ctx: &mut Context<'_>, insert: &Insert) -> Result<StepResul
         Translation3::from(contact_tool.translation.vector + axis * gap),
         rotation,
     );
-    for pose in [up, over, start] {
+    // A pose turned by `a` about the target feature's axis through the
+    // planned meeting point: the held feature stays where it was.
+    let about_axis = |pose: &Isometry3<f64>, a: f64| {
+        let q = UnitQuaternion::from_axis_angle(&Unit::new_normalize(axis), a);
+        Isometry3::from_parts(
+            Translation3::from(goal.coords + q * (pose.translation.vector - goal.coords)),
+            q * pose.rotation,
+        )
+    };
+    // How far off its mate the second feature may be at a turn and still go
+    // in: the first may sit anywhere within the clearance c of its own
+    // mate, so both go in where two discs of radius c, `m` apart, overlap;
+    // a pattern of spacing w passes through that lens while its narrowest
+    // width, 2c − m, is at least w.
+    let second_reach = (2.0 * clearance - w).max(w / 2.0);
+    if turns.turns.len() > 1 {
+        // Each further turn costs a lift off the pins and a new approach.
+        let extra = turns.expected_extra_passes(second_reach);
+        let reposition = 2.0 * gap / APPROACH_SPEED;
+        details["predicted_expected_time_s"] = json!(
+            (coverage.expected_length + extra * coverage.length) / speed + extra * reposition
+        );
+        let bound = turns.lower_bound_length(&offsets, capture, capture / turns.spacing) / speed;
+        details["lower_bound_translation_s"] = details["lower_bound_s"].clone();
+        details["lower_bound_s"] = json!(bound);
+        details["second_pin"]["rotation_search"]["reposition_s"] = json!(reposition);
+    }
+    let first_turn = -turns.turns[0];
+    for pose in [
+        up,
+        about_axis(&over, first_turn),
+        about_axis(&start, first_turn),
+    ] {
         if let Err(error) = ctx.cell(|c| c.move_to(&pose, free)) {
             result.details = details;
             return Ok(result.fault(error));
@@ -495,43 +695,95 @@ pub(super) fn insert(ctx: &mut Context<'_>, insert: &Insert) -> Result<StepResul
             newtons: CONTACT_FORCE,
         },
     };
-    let touched = match ctx.cell(|c| c.guarded_move(&approach)) {
-        Ok(GuardedOutcome::Contact { base_from_tool, .. }) => Some(base_from_tool),
-        Ok(GuardedOutcome::NoContact { .. }) => None,
-        Err(error) => {
-            result.details = details;
-            return Ok(result.fault(error));
-        }
-    };
 
     // The search. A rim that catches on the pin raises the lateral force
     // towards the cell's limit: the press is lifted off, set down again
-    // where the hand is, and the pattern resumed.
-    let mut search_time = 0.0;
+    // where the hand is, and the pattern resumed. The pattern is followed
+    // at each turn, then once more at each, half a spacing across its minor
+    // axis (its arms between the first pass's): whether a pass drops into
+    // the hole is chance near the edge of the capture band (the press
+    // sticks and slips), and a second chance there costs only the runs
+    // that need it.
+    let across = Vector2::new(-region.angle.sin(), region.angle.cos()) * (w / 2.0);
+    let shifted: Vec<Vector2<f64>> = pattern.waypoints.iter().map(|q| q + across).collect();
+    // Each pass: its turn, its points, where the points half a spacing
+    // across begin. With one turn, the two go on in one path.
+    let passes: Vec<(usize, Vec<Vector2<f64>>, usize)> = if turns.turns.len() == 1 {
+        let both = pattern.waypoints.iter().chain(&shifted).copied().collect();
+        vec![(0, both, pattern.waypoints.len())]
+    } else {
+        let n = turns.turns.len();
+        (0..n)
+            .map(|j| (j, pattern.waypoints.clone(), usize::MAX))
+            .chain((0..n).map(|j| (j, shifted.clone(), 0)))
+            .collect()
+    };
+    let catch = CATCH_FRACTION * ctx.description.limits.max_force_n;
+    let t0 = ctx.cell.now();
     let mut catches = 0;
-    if let Some(contact) = touched {
+    let mut touched = None;
+    // Per pass followed: its turn and the points it went through.
+    let mut searched: Vec<(usize, bool, Vec<Vector2<f64>>)> = Vec::new();
+    let mut found = false;
+    for (index, (j, points, second_from)) in passes.iter().enumerate() {
+        let j = *j;
+        let a = -turns.turns[j];
+        let turned = about_axis(&start, a);
+        if index > 0 && ctx.cell.now() - t0 >= options.timeout {
+            break;
+        }
+        // A pass at the same turn as the one before goes on from where the
+        // press is; another turn lifts off, turns and approaches again.
+        let same_turn = index > 0 && passes[index - 1].0 == j;
+        if index > 0 && !same_turn {
+            // Up off the pins, turned, and down again.
+            let here = match ctx.cell(|c| c.tool_pose()) {
+                Ok(pose) => pose,
+                Err(error) => {
+                    result.details = details;
+                    return Ok(result.fault(error));
+                }
+            };
+            let lifted = Isometry3::from_parts(
+                Translation3::from(here.translation.vector + axis * gap),
+                here.rotation,
+            );
+            for (pose, v) in [(lifted, APPROACH_SPEED), (turned, free)] {
+                if let Err(error) = ctx.cell(|c| c.move_to(&pose, v)) {
+                    result.details = details;
+                    return Ok(result.fault(error));
+                }
+            }
+        }
+        let contact = match touched.filter(|_| same_turn) {
+            Some(pose) => pose,
+            None => match ctx.cell(|c| c.guarded_move(&approach)) {
+                Ok(GuardedOutcome::Contact { base_from_tool, .. }) => base_from_tool,
+                Ok(GuardedOutcome::NoContact { .. }) => {
+                    result.log.approximations.push(
+                    "the approach met no resistance: the hole passed over the pin without a search"
+                        .to_string(),
+                );
+                    touched = None;
+                    found = true;
+                    searched.push((j, false, Vec::new()));
+                    break;
+                }
+                Err(error) => {
+                    result.details = details;
+                    return Ok(result.fault(error));
+                }
+            },
+        };
+        touched = Some(contact);
         let centre = contact.translation.vector;
         let lateral = |q: &Vector2<f64>| {
             let shift = target_mean.rotation * Vector3::new(q.x, q.y, 0.0);
             Point3::from(centre - shift)
         };
-        // The pattern, then once more half a spacing across its minor axis
-        // (its arms between the first pass's): whether a pass drops into
-        // the hole is chance near the edge of the capture band (the press
-        // sticks and slips), and a second chance there costs only the runs
-        // that need it.
-        let across = Vector2::new(-region.angle.sin(), region.angle.cos()) * (w / 2.0);
-        let passes: Vec<Vector2<f64>> = pattern
-            .waypoints
-            .iter()
-            .copied()
-            .chain(pattern.waypoints.iter().map(|q| q + across))
-            .collect();
-        let waypoints: Vec<Point3<f64>> = passes.iter().map(lateral).collect();
-        let catch = CATCH_FRACTION * ctx.description.limits.max_force_n;
-        let t0 = ctx.cell.now();
+        let waypoints: Vec<Point3<f64>> = points.iter().map(lateral).collect();
         let mut from = 0;
-        let (reached, found) = loop {
+        let (reached, hit) = loop {
             let remaining = (options.timeout - (ctx.cell.now() - t0)).max(0.0);
             let path = CompliantPath {
                 waypoints_in_base: waypoints[from..].to_vec(),
@@ -569,7 +821,7 @@ pub(super) fn insert(ctx: &mut Context<'_>, insert: &Insert) -> Result<StepResul
                     from += at_index;
                     let lifted = Isometry3::from_parts(
                         Translation3::from(base_from_tool.translation.vector + axis * LIFT_OFF),
-                        rotation,
+                        turned.rotation,
                     );
                     if let Err(error) = ctx.cell(|c| c.move_to(&lifted, APPROACH_SPEED)) {
                         result.details = details;
@@ -590,30 +842,61 @@ pub(super) fn insert(ctx: &mut Context<'_>, insert: &Insert) -> Result<StepResul
                 }
             }
         };
-        search_time = ctx.cell.now() - t0;
-        let prefix = &passes[..(reached + 1).min(passes.len())];
-        details["second_pass"] = json!(reached >= pattern.waypoints.len());
-        let path_length: f64 = prefix.windows(2).map(|p| (p[1] - p[0]).norm()).sum();
-        details["search_time_s"] = json!(search_time);
-        details["path_length_m"] = json!(path_length);
-        details["catches"] = json!(catches);
-        if !found {
-            let covered_mass = mass_near(&offsets, prefix, capture / 2.0);
-            details["covered_mass"] = json!(covered_mass);
-            result.details = details;
-            result.outcome = StepOutcome::HoleNotFound { covered_mass };
-            return Ok(result);
+        searched.push((
+            j,
+            reached >= *second_from,
+            points[..(reached + 1).min(points.len())].to_vec(),
+        ));
+        if hit {
+            found = true;
+            break;
         }
-        if let Some(q) = prefix.last() {
-            details["found_at_offset_m"] = json!([q.x, q.y]);
-        }
-    } else {
-        result.log.approximations.push(
-            "the approach met no resistance: the hole passed over the pin without a search"
-                .to_string(),
+    }
+    let search_time = ctx.cell.now() - t0;
+    let path_length: f64 = searched
+        .iter()
+        .map(|(_, _, p)| p.windows(2).map(|p| (p[1] - p[0]).norm()).sum::<f64>())
+        .sum();
+    details["second_pass"] = json!(searched.iter().any(|(_, second, _)| *second));
+    details["search_time_s"] = json!(search_time);
+    details["path_length_m"] = json!(path_length);
+    details["catches"] = json!(catches);
+    if turns.turns.len() > 1 {
+        let record = &mut details["second_pin"]["rotation_search"];
+        record["passes"] = json!(searched.len());
+        record["found_at_turn_rad"] = json!(
+            searched
+                .last()
+                .filter(|_| found)
+                .map(|(j, _, _)| -turns.turns[*j])
         );
     }
-    details["search_time_s"] = json!(search_time);
+    if !found {
+        // The belief's mass the passes came within capture of: a draw counts
+        // where a pass at a turn that catches its second feature passed its
+        // offset.
+        let r2 = (capture / 2.0).powi(2);
+        let near = offsets
+            .iter()
+            .enumerate()
+            .filter(|(i, o)| {
+                searched.iter().any(|(j, _, points)| {
+                    let caught = turns.psi.get(*i).is_none_or(|psi| {
+                        turns.spacing * (turns.turns[*j] - psi).abs() <= second_reach
+                    });
+                    caught && points.iter().any(|p| (p - *o).norm_squared() <= r2)
+                })
+            })
+            .count();
+        let covered_mass = near as f64 / offsets.len().max(1) as f64;
+        details["covered_mass"] = json!(covered_mass);
+        result.details = details;
+        result.outcome = StepOutcome::HoleNotFound { covered_mass };
+        return Ok(result);
+    }
+    if let Some(q) = searched.last().and_then(|(_, _, p)| p.last()) {
+        details["found_at_offset_m"] = json!([q.x, q.y]);
+    }
 
     // Push home, from where the hand is.
     let depth = moving_feature.length.min(target_feature.length);
@@ -664,4 +947,93 @@ pub(super) fn insert(ctx: &mut Context<'_>, insert: &Insert) -> Result<StepResul
     ));
     result.details = details;
     Ok(result)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::RotationPlan;
+    use nalgebra::{Matrix3, Vector2, Vector3};
+    use rand::SeedableRng;
+    use rand::rngs::StdRng;
+    use rand_distr::{Distribution, StandardNormal};
+
+    fn normal(rng: &mut StdRng) -> f64 {
+        StandardNormal.sample(rng)
+    }
+
+    /// `∫ₐᵇ φ(x) dx` by Simpson's rule (the standard normal's density).
+    fn mass(a: f64, b: f64) -> f64 {
+        let n = 2000;
+        let h = (b - a) / n as f64;
+        let f = |x: f64| (-0.5 * x * x).exp() / (2.0 * std::f64::consts::PI).sqrt();
+        let inner: f64 = (1..n)
+            .map(|i| f(a + i as f64 * h) * if i % 2 == 1 { 4.0 } else { 2.0 })
+            .sum();
+        (f(a) + f(b) + inner) * h / 3.0
+    }
+
+    #[test]
+    fn the_turns_step_out_from_the_mean_and_rank_as_the_gaussian_says() {
+        // ψ ~ N(0.01, σ²), steps of σ, ±2σ: five turns, 0, +1, −1, +2, −2.
+        let (mean, sigma) = (0.01, 0.02);
+        let mut rng = StdRng::seed_from_u64(3);
+        let psi: Vec<f64> = (0..40_000)
+            .map(|_| mean + sigma * normal(&mut rng))
+            .collect();
+        let plan = RotationPlan::new(&psi, 2.0, sigma, 0.024);
+        let offsets: Vec<f64> = plan.turns.iter().map(|t| (t - mean) / sigma).collect();
+        for (got, want) in offsets.iter().zip([0.0, 1.0, -1.0, 2.0, -2.0]) {
+            assert!((got - want).abs() < 0.02, "{offsets:?}");
+        }
+        assert_eq!(plan.turns.len(), 5);
+        // Caught within half a step: rank r's cell, by the density.
+        let cells = [
+            (-0.5, 0.5),
+            (0.5, 1.5),
+            (-1.5, -0.5),
+            (1.5, 2.5),
+            (-2.5, -1.5),
+        ];
+        let p: Vec<f64> = cells.iter().map(|&(a, b)| mass(a, b)).collect();
+        let expected =
+            p.iter().enumerate().map(|(r, p)| r as f64 * p).sum::<f64>() / p.iter().sum::<f64>();
+        let sampled = plan.expected_extra_passes(0.5 * sigma * 0.024);
+        assert!(
+            (sampled / expected - 1.0).abs() < 0.03,
+            "{sampled} vs {expected}"
+        );
+    }
+
+    #[test]
+    fn the_three_dimensional_bound_is_the_mean_volume_of_the_ball_through_the_truth() {
+        // S = diag(1 mm², 0.25 mm², (0.02 rad)²): the bound against a Monte
+        // Carlo of (4π/3) r³ √det S / (w Δ), r the truth's Mahalanobis norm.
+        let s = Vector3::new(1e-3, 0.5e-3, 0.02);
+        let mut rng = StdRng::seed_from_u64(5);
+        let draws: Vec<Vector3<f64>> = (0..40_000)
+            .map(|_| Vector3::new(normal(&mut rng), normal(&mut rng), normal(&mut rng)))
+            .collect();
+        let offsets: Vec<Vector2<f64>> = draws
+            .iter()
+            .map(|z| Vector2::new(s.x * z.x, s.y * z.y))
+            .collect();
+        let psi: Vec<f64> = draws.iter().map(|z| s.z * z.z).collect();
+        let plan = RotationPlan::new(&psi, 2.0, 0.02, 0.024);
+        let (w, dpsi) = (0.9e-3, 0.9e-3 / 0.024);
+        let bound = plan.lower_bound_length(&offsets, w, dpsi);
+        let det = Matrix3::from_diagonal(&s.component_mul(&s))
+            .determinant()
+            .sqrt();
+        let mut rng = StdRng::seed_from_u64(6);
+        let n = 100_000;
+        let volume: f64 = (0..n)
+            .map(|_| {
+                let r2: f64 = (0..3).map(|_| normal(&mut rng).powi(2)).sum();
+                4.0 / 3.0 * std::f64::consts::PI * r2.powf(1.5) * det
+            })
+            .sum::<f64>()
+            / n as f64;
+        let sampled = volume / (w * dpsi);
+        assert!((bound / sampled - 1.0).abs() < 0.03, "{bound} vs {sampled}");
+    }
 }
