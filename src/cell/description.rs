@@ -519,10 +519,13 @@ pub enum DescriptionError {
         source: std::io::Error,
     },
     /// The TOML is malformed or does not fit the schema.
-    #[error("{path} is not a valid cell description: {message}")]
+    #[error("{path}{at} is not a valid cell description: {message}", at = at.map(|(l, c)| format!(":{l}:{c}")).unwrap_or_default())]
     Parse {
         /// The file.
         path: String,
+        /// The line and column (from 1) where the parser stopped, when it
+        /// says.
+        at: Option<(usize, usize)>,
         /// What the TOML parser said.
         message: String,
     },
@@ -582,10 +585,19 @@ impl CellDescription {
     /// let cell = CellDescription::from_toml(text, "c.toml").unwrap();
     /// assert_eq!(cell.gripper.max_opening_m, 0.05);
     /// assert!(CellDescription::from_toml("name = 3", "bad.toml").is_err());
+    /// // A parse error says where, as `path:line:column`.
+    /// let error = CellDescription::from_toml("name = \"c\"\n[gripper]\nmax_openi\n", "c.toml");
+    /// assert!(error.unwrap_err().to_string().starts_with("c.toml:3:10 "));
     /// ```
     pub fn from_toml(text: &str, path: &str) -> Result<CellDescription, DescriptionError> {
         let cell: CellDescription = toml::from_str(text).map_err(|e| DescriptionError::Parse {
             path: path.to_string(),
+            at: e.span().map(|span| {
+                let before = &text[..span.start.min(text.len())];
+                let line = before.matches('\n').count() + 1;
+                let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+                (line, column)
+            }),
             message: e.message().to_string(),
         })?;
         cell.validate(path)?;

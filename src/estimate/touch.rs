@@ -1243,17 +1243,10 @@ pub fn update_plan_belief(
     reading: &TouchReading,
     gate: f64,
 ) -> (CorrelatedPose, Option<f64>) {
-    let TouchReading::Contact { centre, .. } = reading else {
+    let Some((row, innovation, s)) = contact_residual(belief, model, plan, reading) else {
         return (belief.clone(), None);
     };
-    let mean = belief.mean();
-    let cov = belief.cov();
-    let (row, n) = plane_jacobian(mean, plan.face, &plan.point_in_part);
-    let face_point = mean * plan.point_in_part;
-    let innovation = n.dot(&(centre - face_point)) - model.tip_radius;
-    let s = (row.transpose() * cov * row)[0]
-        + model.sigma_position * model.sigma_position
-        + GATE_FLOOR * GATE_FLOOR;
+    let (mean, cov) = (belief.mean(), belief.cov());
     let in_sigmas = innovation / s.sqrt();
     if in_sigmas.abs() > gate {
         return (belief.clone(), Some(in_sigmas));
@@ -1268,6 +1261,54 @@ pub fn update_plan_belief(
         Ok(updated) => (updated, Some(in_sigmas)),
         Err(_) => (belief.clone(), Some(in_sigmas)),
     }
+}
+
+/// A contact's point-on-plane residual on `plan`'s face: the Jacobian row,
+/// the innovation (m) and its variance; `None` for a miss.
+fn contact_residual(
+    belief: &CorrelatedPose,
+    model: &ProximityModel,
+    plan: &TouchPlan,
+    reading: &TouchReading,
+) -> Option<(Vector6<f64>, f64, f64)> {
+    let TouchReading::Contact { centre, .. } = reading else {
+        return None;
+    };
+    let mean = belief.mean();
+    let (row, n) = plane_jacobian(mean, plan.face, &plan.point_in_part);
+    let face_point = mean * plan.point_in_part;
+    let innovation = n.dot(&(centre - face_point)) - model.tip_radius;
+    let s = (row.transpose() * belief.cov() * row)[0]
+        + model.sigma_position * model.sigma_position
+        + GATE_FLOOR * GATE_FLOOR;
+    Some((row, innovation, s))
+}
+
+/// How far, in σ, a contact landed from where the planning belief
+/// expected it on `plan`'s face (`None` for a miss): the innovation of
+/// [`update_plan_belief`] without the update.
+///
+/// ```
+/// use nalgebra::{Isometry3, Matrix6, Vector3};
+/// use sigmatask::belief::CorrelatedPose;
+/// use sigmatask::estimate::touch::{innovation, plan_touch, ProximityModel, TouchReading, TouchSetting};
+/// let model = ProximityModel { half_extents: Vector3::new(0.03, 0.02, 0.015), tip_radius: 0.002,
+///     sigma_position: 1e-4, sigma_normal: 0.1, outlier_distance: 4.0 };
+/// let setting = TouchSetting { model, keepouts: vec![], table_z: 0.0, reach: 0.05, clearance: 0.003, stand_out: 0.0 };
+/// let belief = CorrelatedPose::new(Isometry3::translation(0.5, 0.0, 0.015), Matrix6::identity() * 1e-8).unwrap();
+/// let plan = plan_touch(&belief, &setting, &[]).unwrap();
+/// // The face was met 1 mm early along the approach: some 6σ.
+/// let centre = plan.start + plan.direction.into_inner() * (plan.travel / 2.0 - 1e-3);
+/// let reading = TouchReading::Contact { centre, normal: -plan.direction };
+/// assert!(innovation(&belief, &model, &plan, &reading).unwrap().abs() > 4.0);
+/// ```
+pub fn innovation(
+    belief: &CorrelatedPose,
+    model: &ProximityModel,
+    plan: &TouchPlan,
+    reading: &TouchReading,
+) -> Option<f64> {
+    contact_residual(belief, model, plan, reading).map(|(_, innovation, s)| innovation / s.sqrt())
 }
 
 /// The covariance the planner judges information with, after a contact
@@ -1355,13 +1396,7 @@ impl TouchSession {
 
     /// Records what a planned touch read.
     pub fn record(&mut self, plan: TouchPlan, reading: TouchReading) {
-        let (_, innovation) = update_plan_belief(
-            &self.belief,
-            &self.setting.model,
-            &plan,
-            &reading,
-            self.gate,
-        );
+        let innovation = innovation(&self.belief, &self.setting.model, &plan, &reading);
         let repeated = self.plans.last() == Some(&plan);
         let gated = innovation.is_some_and(|i| i.abs() > self.gate);
         // A miss the belief did not expect is checked the same way.

@@ -659,10 +659,12 @@ pub(super) fn insert(ctx: &mut Context<'_>, insert: &Insert) -> Result<StepResul
     };
     // How far off its mate the second feature may be at a turn and still go
     // in: the first may sit anywhere within the clearance c of its own
-    // mate, so both go in where two discs of radius c, `m` apart, overlap;
-    // a pattern of spacing w passes through that lens while its narrowest
-    // width, 2c − m, is at least w.
-    let second_reach = (2.0 * clearance - w).max(w / 2.0);
+    // mate, so both go in where two discs of radius c, `m` apart, overlap.
+    // Taken as caught while that lens's narrowest width, 2c − m, is at
+    // least half the pattern's spacing (in the sim, at c = w = 0.5 mm: arcs
+    // of 0.61 and 0.67 mm went in at the first turn, one of 0.89 mm did
+    // not; `tasks/double_pin_rotation.task`, 40 seeds).
+    let second_reach = (2.0 * clearance - w / 2.0).max(w / 2.0);
     if turns.turns.len() > 1 {
         // Each further turn costs a lift off the pins and a new approach.
         let extra = turns.expected_extra_passes(second_reach);
@@ -719,7 +721,9 @@ pub(super) fn insert(ctx: &mut Context<'_>, insert: &Insert) -> Result<StepResul
             .collect()
     };
     let catch = CATCH_FRACTION * ctx.description.limits.max_force_n;
-    let t0 = ctx.cell.now();
+    // The search's clock starts at the first contact (the approach is not
+    // searching); later turns' lift-offs and approaches count.
+    let mut t0: Option<f64> = None;
     let mut catches = 0;
     let mut touched = None;
     // Per pass followed: its turn and the points it went through.
@@ -729,7 +733,7 @@ pub(super) fn insert(ctx: &mut Context<'_>, insert: &Insert) -> Result<StepResul
         let j = *j;
         let a = -turns.turns[j];
         let turned = about_axis(&start, a);
-        if index > 0 && ctx.cell.now() - t0 >= options.timeout {
+        if t0.is_some_and(|t0| ctx.cell.now() - t0 >= options.timeout) {
             break;
         }
         // A pass at the same turn as the one before goes on from where the
@@ -776,6 +780,7 @@ pub(super) fn insert(ctx: &mut Context<'_>, insert: &Insert) -> Result<StepResul
             },
         };
         touched = Some(contact);
+        let t0 = *t0.get_or_insert(ctx.cell.now());
         let centre = contact.translation.vector;
         let lateral = |q: &Vector2<f64>| {
             let shift = target_mean.rotation * Vector3::new(q.x, q.y, 0.0);
@@ -852,7 +857,7 @@ pub(super) fn insert(ctx: &mut Context<'_>, insert: &Insert) -> Result<StepResul
             break;
         }
     }
-    let search_time = ctx.cell.now() - t0;
+    let search_time = t0.map_or(0.0, |t0| ctx.cell.now() - t0);
     let path_length: f64 = searched
         .iter()
         .map(|(_, _, p)| p.windows(2).map(|p| (p[1] - p[0]).norm()).sum::<f64>())
