@@ -676,6 +676,15 @@ pub(super) fn insert(ctx: &mut Context<'_>, insert: &Insert) -> Result<StepResul
         details["lower_bound_translation_s"] = details["lower_bound_s"].clone();
         details["lower_bound_s"] = json!(bound);
         details["second_pin"]["rotation_search"]["reposition_s"] = json!(reposition);
+        // Every turn's pattern to its end: say so when the timeout cuts it.
+        let all = turns.turns.len() as f64 * (coverage.length / speed + reposition);
+        if all > options.timeout {
+            result.log.approximations.push(format!(
+                "the pattern at all {} turns takes {all:.0} s, beyond the {:.0} s timeout: the outer turns are searched only if time is left (set `timeout=`)",
+                turns.turns.len(),
+                options.timeout
+            ));
+        }
     }
     let first_turn = -turns.turns[0];
     for pose in [
