@@ -39,6 +39,22 @@ pub struct Diagnostic {
     pub labels: Vec<Label>,
     /// What to do about it.
     pub help: Option<String>,
+    /// Where in another file the trouble lies (a cell file the task
+    /// names), drawn after the task's own lines.
+    pub elsewhere: Option<Box<Elsewhere>>,
+}
+
+/// A labelled span in a file other than the task's.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Elsewhere {
+    /// The file's name as shown.
+    pub name: String,
+    /// Its text.
+    pub text: String,
+    /// Where.
+    pub span: Span,
+    /// What is there.
+    pub label: String,
 }
 
 impl Diagnostic {
@@ -60,6 +76,7 @@ impl Diagnostic {
             severity: Severity::Error,
             labels: Vec::new(),
             help: None,
+            elsewhere: None,
         }
     }
 
@@ -77,6 +94,24 @@ impl Diagnostic {
             text: text.into(),
             primary,
         });
+        self
+    }
+
+    /// Points also into another file (see [`Elsewhere`]).
+    ///
+    /// ```
+    /// use sigmatask::diagnostic::{render, Diagnostic, Elsewhere, Style};
+    /// use sigmatask::syntax::Span;
+    /// let cell = "name = \"c\"\nmax_openi\n";
+    /// let d = Diagnostic::error("sigmatask::check::cell_file", "c.toml is not valid")
+    ///     .with_label(Span::new(12, 20), "this cell description")
+    ///     .with_elsewhere(Elsewhere { name: "c.toml".into(), text: cell.into(),
+    ///         span: Span::new(11, 20), label: "expected `=`".into() });
+    /// let text = render(&[d], "t.task", "task t\ncell \"c.toml\"\n", Style::Plain, 80);
+    /// assert!(text.contains("c.toml:2:1") && text.contains("expected `=`"), "{text}");
+    /// ```
+    pub fn with_elsewhere(mut self, elsewhere: Elsewhere) -> Diagnostic {
+        self.elsewhere = Some(Box::new(elsewhere));
         self
     }
 
@@ -107,6 +142,7 @@ impl fmt::Display for Diagnostic {
 struct Bound<'a> {
     diagnostic: &'a Diagnostic,
     source: miette::NamedSource<String>,
+    elsewhere: Option<ElsewhereReport>,
 }
 
 impl fmt::Debug for Bound<'_> {
@@ -146,6 +182,12 @@ impl miette::Diagnostic for Bound<'_> {
         Some(&self.source)
     }
 
+    fn related<'b>(&'b self) -> Option<Box<dyn Iterator<Item = &'b dyn miette::Diagnostic> + 'b>> {
+        self.elsewhere
+            .as_ref()
+            .map(|e| Box::new(std::iter::once(e as &dyn miette::Diagnostic)) as Box<_>)
+    }
+
     fn labels(&self) -> Option<Box<dyn Iterator<Item = miette::LabeledSpan> + '_>> {
         let source_len = self.source.inner().len();
         Some(Box::new(self.diagnostic.labels.iter().map(move |label| {
@@ -160,6 +202,45 @@ impl miette::Diagnostic for Bound<'_> {
                 miette::LabeledSpan::new_with_span(Some(label.text.clone()), span)
             }
         })))
+    }
+}
+
+/// The other file's part of a diagnostic, as miette draws a related one.
+struct ElsewhereReport {
+    source: miette::NamedSource<String>,
+    span: Span,
+    label: String,
+}
+
+impl fmt::Debug for ElsewhereReport {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.label)
+    }
+}
+
+impl fmt::Display for ElsewhereReport {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "in {}", self.source.name())
+    }
+}
+
+impl std::error::Error for ElsewhereReport {}
+
+impl miette::Diagnostic for ElsewhereReport {
+    fn severity(&self) -> Option<miette::Severity> {
+        Some(miette::Severity::Advice)
+    }
+
+    fn source_code(&self) -> Option<&dyn miette::SourceCode> {
+        Some(&self.source)
+    }
+
+    fn labels(&self) -> Option<Box<dyn Iterator<Item = miette::LabeledSpan> + '_>> {
+        let len = self.source.inner().len();
+        let span = Span::new(self.span.start.min(len), self.span.end.min(len));
+        Some(Box::new(std::iter::once(
+            miette::LabeledSpan::new_primary_with_span(Some(self.label.clone()), span),
+        )))
     }
 }
 
@@ -204,6 +285,11 @@ pub fn render(
         let bound = Bound {
             diagnostic,
             source: miette::NamedSource::new(source_name, source.to_string()),
+            elsewhere: diagnostic.elsewhere.as_ref().map(|e| ElsewhereReport {
+                source: miette::NamedSource::new(&e.name, e.text.clone()),
+                span: e.span,
+                label: e.label.clone(),
+            }),
         };
         if handler.render_report(&mut out, &bound).is_err() {
             // Rendering into a String cannot fail; keep the message anyway.

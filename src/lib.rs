@@ -65,6 +65,32 @@ pub struct Compiled {
     pub cell: cell::CellDescription,
 }
 
+/// A cell file's parse error also drawn where it is in the file.
+fn in_the_cell_file(
+    diagnostic: diagnostic::Diagnostic,
+    error: &cell::description::DescriptionError,
+    file: &Path,
+    shown: &str,
+) -> diagnostic::Diagnostic {
+    let cell::description::DescriptionError::Parse {
+        span: Some(span),
+        message,
+        ..
+    } = error
+    else {
+        return diagnostic;
+    };
+    match std::fs::read_to_string(file) {
+        Ok(text) => diagnostic.with_elsewhere(diagnostic::Elsewhere {
+            name: shown.to_string(),
+            text,
+            span: syntax::Span::new(span.start, span.end),
+            label: message.clone(),
+        }),
+        Err(_) => diagnostic,
+    }
+}
+
 /// What the checker needs of a cell description.
 pub fn cell_facts(cell: &cell::CellDescription) -> check::CellFacts {
     check::CellFacts {
@@ -95,11 +121,14 @@ pub fn compile_in(source: &str, task_path: Option<&Path>, cell_path: Option<&Pat
     if let Some(path) = cell_path {
         match cell::CellDescription::load(path) {
             Ok(loaded) => cell = loaded,
-            Err(error) => diagnostics.push(
+            Err(error) => diagnostics.push(in_the_cell_file(
                 diagnostic::Diagnostic::error(check::codes::cell_file, error.to_string())
                     .with_label(syntax::Span::new(0, 0), "the cell given with --cell")
                     .with_help("see tasks/cells/ for examples"),
-            ),
+                &error,
+                path,
+                &path.display().to_string(),
+            )),
         }
     } else if let Some((path, span)) = cell_statement {
         let folder = task_path
@@ -107,13 +136,16 @@ pub fn compile_in(source: &str, task_path: Option<&Path>, cell_path: Option<&Pat
             .unwrap_or_else(|| Path::new(""));
         match cell::CellDescription::load_as(&folder.join(&path), &path) {
             Ok(loaded) => cell = loaded,
-            Err(error) => diagnostics.push(
+            Err(error) => diagnostics.push(in_the_cell_file(
                 diagnostic::Diagnostic::error(check::codes::cell_file, error.to_string())
                     .with_label(span, "this cell description")
                     .with_help(
                         "the path is relative to the task file; see tasks/cells/ for examples",
                     ),
-            ),
+                &error,
+                &folder.join(&path),
+                &path,
+            )),
         }
     }
     let checked = check::check(&parsed.file, source, &cell_facts(&cell));

@@ -526,6 +526,8 @@ pub enum DescriptionError {
         /// The line and column (from 1) where the parser stopped, when it
         /// says.
         at: Option<(usize, usize)>,
+        /// The same place as a byte range of the file.
+        span: Option<std::ops::Range<usize>>,
         /// What the TOML parser said.
         message: String,
     },
@@ -598,6 +600,7 @@ impl CellDescription {
                 let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
                 (line, column)
             }),
+            span: e.span(),
             message: e.message().to_string(),
         })?;
         cell.validate(path)?;
