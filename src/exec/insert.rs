@@ -242,6 +242,85 @@ impl RotationPlan {
     }
 }
 
+/// How a search presses along its path.
+struct Press<'a> {
+    /// Path speed (m/s) and press force (N).
+    speed: f64,
+    force: f64,
+    /// The press direction.
+    down: Unit<Vector3<f64>>,
+    /// A lift-off off a caught rim (m, base frame).
+    lift: Vector3<f64>,
+    /// The lateral force that means a caught rim (N).
+    catch: f64,
+    /// The guarded move that sets the press down again.
+    approach: &'a GuardedMove,
+    /// The cell time the search must end by (s).
+    deadline: f64,
+}
+
+/// Follows `waypoints` pressing until the depth drops, the deadline passes
+/// or the path ends. A rim that catches on the pin raises the lateral
+/// force towards the cell's limit: the press is lifted off, set down again
+/// where the hand is and the path resumed, at most [`MAX_CATCHES`] times
+/// in all (`catches` counts them). Returns the index of the waypoint
+/// reached and whether the depth dropped.
+fn press_along(
+    ctx: &mut Context<'_>,
+    waypoints: &[Point3<f64>],
+    rotation: UnitQuaternion<f64>,
+    press: &Press<'_>,
+    catches: &mut usize,
+) -> Result<(usize, bool), crate::cell::CellError> {
+    let mut from = 0;
+    loop {
+        let remaining = (press.deadline - ctx.cell.now()).max(0.0);
+        let path = CompliantPath {
+            waypoints_in_base: waypoints[from..].to_vec(),
+            speed: press.speed,
+            press_force: press.force,
+            press_axis: press.down,
+        };
+        let stop = StopCondition::Any(vec![
+            StopCondition::DepthDrop { metres: DEPTH_DROP },
+            StopCondition::Timeout { seconds: remaining },
+            StopCondition::ForceAbove {
+                newtons: press.catch,
+            },
+        ]);
+        match ctx.cell(|c| c.follow_compliant(&path, &stop, &CancelToken::new()))? {
+            PathOutcome::Stopped {
+                at_index,
+                reason: StopReason::DepthDrop { .. },
+                ..
+            } => return Ok((from + at_index, true)),
+            PathOutcome::Stopped {
+                at_index,
+                reason: StopReason::ForceAbove { .. },
+                base_from_tool,
+                ..
+            } if *catches < MAX_CATCHES => {
+                *catches += 1;
+                from += at_index;
+                let lifted = Isometry3::from_parts(
+                    Translation3::from(base_from_tool.translation.vector + press.lift),
+                    rotation,
+                );
+                ctx.cell(|c| c.move_to(&lifted, APPROACH_SPEED))?;
+                let again = GuardedMove {
+                    travel: 2.0 * press.lift.norm(),
+                    ..press.approach.clone()
+                };
+                ctx.cell(|c| c.guarded_move(&again))?;
+            }
+            PathOutcome::Stopped { at_index, .. } => return Ok((from + at_index, false)),
+            PathOutcome::Completed { .. } | PathOutcome::Cancelled { .. } => {
+                return Ok((waypoints.len().saturating_sub(1), false));
+            }
+        }
+    }
+}
+
 /// `insert pin …`: see the module documentation.
 pub(super) fn insert(ctx: &mut Context<'_>, insert: &Insert) -> Result<StepResult, ExecError> {
     let moving = ctx.geometry[insert.moving].clone();
@@ -796,66 +875,24 @@ pub(super) fn insert(ctx: &mut Context<'_>, insert: &Insert) -> Result<StepResul
             Point3::from(centre - shift)
         };
         let waypoints: Vec<Point3<f64>> = points.iter().map(lateral).collect();
-        let mut from = 0;
-        let (reached, hit) = loop {
-            let remaining = (options.timeout - (ctx.cell.now() - t0)).max(0.0);
-            let path = CompliantPath {
-                waypoints_in_base: waypoints[from..].to_vec(),
-                speed,
-                press_force: options.force,
-                press_axis: down,
-            };
-            let stop = StopCondition::Any(vec![
-                StopCondition::DepthDrop { metres: DEPTH_DROP },
-                StopCondition::Timeout { seconds: remaining },
-                StopCondition::ForceAbove { newtons: catch },
-            ]);
-            let followed = match ctx.cell(|c| c.follow_compliant(&path, &stop, &CancelToken::new()))
-            {
-                Ok(outcome) => outcome,
+        let press = Press {
+            speed,
+            force: options.force,
+            down,
+            lift: axis * LIFT_OFF,
+            catch,
+            approach: &approach,
+            deadline: t0 + options.timeout,
+        };
+        let (reached, hit) =
+            match press_along(ctx, &waypoints, turned.rotation, &press, &mut catches) {
+                Ok(pressed) => pressed,
                 Err(error) => {
                     details["search_time_s"] = json!(ctx.cell.now() - t0);
                     result.details = details;
                     return Ok(result.fault(error));
                 }
             };
-            match followed {
-                PathOutcome::Stopped {
-                    at_index,
-                    reason: StopReason::DepthDrop { .. },
-                    ..
-                } => break (from + at_index, true),
-                PathOutcome::Stopped {
-                    at_index,
-                    reason: StopReason::ForceAbove { .. },
-                    base_from_tool,
-                    ..
-                } if catches < MAX_CATCHES => {
-                    catches += 1;
-                    from += at_index;
-                    let lifted = Isometry3::from_parts(
-                        Translation3::from(base_from_tool.translation.vector + axis * LIFT_OFF),
-                        turned.rotation,
-                    );
-                    if let Err(error) = ctx.cell(|c| c.move_to(&lifted, APPROACH_SPEED)) {
-                        result.details = details;
-                        return Ok(result.fault(error));
-                    }
-                    let again = GuardedMove {
-                        travel: 2.0 * LIFT_OFF,
-                        ..approach.clone()
-                    };
-                    if let Err(error) = ctx.cell(|c| c.guarded_move(&again)) {
-                        result.details = details;
-                        return Ok(result.fault(error));
-                    }
-                }
-                PathOutcome::Stopped { at_index, .. } => break (from + at_index, false),
-                PathOutcome::Completed { .. } | PathOutcome::Cancelled { .. } => {
-                    break (waypoints.len().saturating_sub(1), false);
-                }
-            }
-        };
         searched.push((
             j,
             reached >= *second_from,
