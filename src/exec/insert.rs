@@ -242,6 +242,123 @@ impl RotationPlan {
     }
 }
 
+/// The second pair of an insertion: what its plan needs to know.
+struct SecondPair {
+    /// From the first target feature to the second, in the target's
+    /// plane (m).
+    line: Vector2<f64>,
+    /// The target features' outward direction along the target's z (±1).
+    target_out: f64,
+    /// The radial clearance (m).
+    clearance: f64,
+    /// The pattern's spacing (m).
+    spacing: f64,
+    /// `rotate-bound`, in σ.
+    k: f64,
+}
+
+/// What the second pair needs.
+enum SecondPin {
+    /// The search can run: the turns (one turn of 0 when the clearance
+    /// absorbs ±kσ), the trace's record and a line for the log.
+    Planned {
+        turns: RotationPlan,
+        record: serde_json::Value,
+        note: String,
+    },
+    /// The step cannot run; why, before anything moves.
+    Refused {
+        record: serde_json::Value,
+        what: String,
+    },
+}
+
+/// Plans the second pair from the draws of its misalignment once the first
+/// pair is aligned: none when ±kσ of it stays within the clearance, turns
+/// about the first feature's axis when a turn can close it, a refusal when
+/// the misalignment along the features' line exceeds the clearance (no
+/// turn closes that) or the turns would be more than [`MAX_TURNS`].
+fn plan_second_pin(misalignments: &[Vector2<f64>], pair: &SecondPair, target: &str) -> SecondPin {
+    let (clearance, k_rot) = (pair.clearance, pair.k);
+    let m = misalignments.len().max(1) as f64;
+    let mean2: Vector2<f64> = misalignments.iter().sum::<Vector2<f64>>() / m;
+    let cov2 = misalignments
+        .iter()
+        .map(|o| (o - mean2) * (o - mean2).transpose())
+        .sum::<Matrix2<f64>>()
+        / (m - 1.0).max(1.0);
+    let spacing = pair.line.norm().max(1e-9);
+    let sigma2 = cov2.symmetric_eigenvalues().max().max(0.0).sqrt();
+    let reach = mean2.norm() + k_rot * sigma2;
+    let mut record = json!({
+        "misalignment_mean_m": [mean2.x, mean2.y],
+        "misalignment_sigma_m": sigma2,
+        "rotation_sigma_rad": sigma2 / spacing,
+        "rotate_bound_sigma": k_rot,
+        "reach_m": reach,
+    });
+    if reach <= clearance {
+        return SecondPin::Planned {
+            turns: RotationPlan::none(),
+            record,
+            note: format!(
+                "the second pin lies within {:.3} mm ({k_rot}σ) of its hole once the first is found, inside the {:.2} mm clearance: no rotation search is needed",
+                reach * 1e3,
+                clearance * 1e3
+            ),
+        };
+    }
+    // Along the line between the features a turn cannot help.
+    let along = pair.line / spacing;
+    let across = Vector2::new(-along.y, along.x) * pair.target_out;
+    let (psi, spread): (Vec<f64>, Vec<f64>) = misalignments
+        .iter()
+        .map(|d| (d.dot(&across) / spacing, d.dot(&along)))
+        .unzip();
+    let stretch = {
+        let mean = spread.iter().sum::<f64>() / m;
+        let sd =
+            (spread.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (m - 1.0).max(1.0)).sqrt();
+        mean.abs() + k_rot * sd
+    };
+    if stretch > clearance {
+        return SecondPin::Refused {
+            record,
+            what: format!(
+                "a search for the second pin along the line between the pins: with the first found, the second lies up to {:.2} mm ({k_rot}σ) along that line from its hole, beyond the {:.2} mm clearance, and no turn about the first pin's axis closes that",
+                stretch * 1e3,
+                clearance * 1e3
+            ),
+        };
+    }
+    let turns = RotationPlan::new(&psi, k_rot, pair.spacing / spacing, spacing);
+    record["rotation_search"] = turns.record();
+    if turns.turns.len() > MAX_TURNS {
+        return SecondPin::Refused {
+            what: format!(
+                "a rotation search of {} turns (±{k_rot}σ = ±{:.2}° about the first pin's axis in steps of {:.2}°; at most {MAX_TURNS}): localize {target} better first (e.g. `touch localize`)",
+                turns.turns.len(),
+                (k_rot * turns.sigma).to_degrees(),
+                turns.step.to_degrees(),
+            ),
+            record,
+        };
+    }
+    let note = format!(
+        "the second pin lies up to {:.2} mm ({k_rot}σ) from its hole once the first is found, beyond the {:.2} mm clearance: the pattern is repeated at {} turns about the first pin's axis, {:.2}° apart, over ±{:.2}°",
+        reach * 1e3,
+        clearance * 1e3,
+        turns.turns.len(),
+        turns.step.to_degrees(),
+        (k_rot * turns.sigma).to_degrees()
+    );
+    SecondPin::Planned {
+        turns,
+        record,
+        note,
+    }
+}
+
 /// How a search presses along its path.
 struct Press<'a> {
     /// Path speed (m/s) and press force (N).
@@ -501,97 +618,43 @@ pub(super) fn insert(ctx: &mut Context<'_>, insert: &Insert) -> Result<StepResul
         .pitch
         .unwrap_or(search.spacing_ratio * clearance)
         .max(1e-5);
-    let mut turns = RotationPlan::none();
-    let second_pin = if let Some((moving2, target2)) = &second {
-        let m = misalignments.len().max(1) as f64;
-        let mean2: Vector2<f64> = misalignments.iter().sum::<Vector2<f64>>() / m;
-        let cov2 = misalignments
-            .iter()
-            .map(|o| (o - mean2) * (o - mean2).transpose())
-            .sum::<Matrix2<f64>>()
-            / (m - 1.0).max(1.0);
-        let line = (target2 - target_point).xy();
-        let spacing = line.norm().max(1e-9);
-        let sigma2 = cov2.symmetric_eigenvalues().max().max(0.0).sqrt();
-        let k_rot = insert.rotate_bound_sigma.unwrap_or(2.0);
-        let reach = mean2.norm() + k_rot * sigma2;
-        let true2 = ctx.cell.truth().and_then(|t| {
-            let held = t.part_in_gripper(&moving.name)?;
-            let b = t.part_in_base(&target.name)?;
-            let at_contact = contact_tool * held;
-            let q1 = b.inverse() * (at_contact * Point3::from(moving_point));
-            let q2 = b.inverse() * (at_contact * Point3::from(*moving2));
-            let (d1, d2) = (q1.coords - target_point, q2.coords - target2);
-            Some([d2.x - d1.x, d2.y - d1.y])
-        });
-        let mut record = json!({
-            "misalignment_mean_m": [mean2.x, mean2.y],
-            "misalignment_sigma_m": sigma2,
-            "rotation_sigma_rad": sigma2 / spacing,
-            "rotate_bound_sigma": k_rot,
-            "reach_m": reach,
-            "true_misalignment_m": true2,
-        });
-        if reach > clearance {
-            // Along the line between the features a turn cannot help.
-            let along = line / spacing;
-            let across = Vector2::new(-along.y, along.x) * target_out;
-            let (psi, spread): (Vec<f64>, Vec<f64>) = misalignments
-                .iter()
-                .map(|d| (d.dot(&across) / spacing, d.dot(&along)))
-                .unzip();
-            let stretch = {
-                let mean = spread.iter().sum::<f64>() / m;
-                let sd = (spread.iter().map(|x| (x - mean).powi(2)).sum::<f64>()
-                    / (m - 1.0).max(1.0))
-                .sqrt();
-                mean.abs() + k_rot * sd
+    let (turns, second_pin) = match &second {
+        Some((moving2, target2)) => {
+            let true2 = ctx.cell.truth().and_then(|t| {
+                let held = t.part_in_gripper(&moving.name)?;
+                let b = t.part_in_base(&target.name)?;
+                let at_contact = contact_tool * held;
+                let q1 = b.inverse() * (at_contact * Point3::from(moving_point));
+                let q2 = b.inverse() * (at_contact * Point3::from(*moving2));
+                let (d1, d2) = (q1.coords - target_point, q2.coords - target2);
+                Some([d2.x - d1.x, d2.y - d1.y])
+            });
+            let geometry = SecondPair {
+                line: (target2 - target_point).xy(),
+                target_out,
+                clearance,
+                spacing: w,
+                k: insert.rotate_bound_sigma.unwrap_or(2.0),
             };
-            if stretch > clearance {
-                result.details = json!({ "second_pin": record });
-                result.outcome = StepOutcome::NotAvailable {
-                    what: format!(
-                        "a search for the second pin along the line between the pins: with the first found, the second lies up to {:.2} mm ({k_rot}σ) along that line from its hole, beyond the {:.2} mm clearance, and no turn about the first pin's axis closes that",
-                        stretch * 1e3,
-                        clearance * 1e3
-                    ),
-                };
-                return Ok(result);
+            match plan_second_pin(&misalignments, &geometry, &target.name) {
+                SecondPin::Refused { mut record, what } => {
+                    record["true_misalignment_m"] = json!(true2);
+                    result.details = json!({ "second_pin": record });
+                    result.outcome = StepOutcome::NotAvailable { what };
+                    return Ok(result);
+                }
+                SecondPin::Planned {
+                    turns,
+                    mut record,
+                    note,
+                } => {
+                    record["true_misalignment_m"] = json!(true2);
+                    result.log.approximations.push(note);
+                    (turns, Some(record))
+                }
             }
-            turns = RotationPlan::new(&psi, k_rot, w / spacing, spacing);
-            if turns.turns.len() > MAX_TURNS {
-                record["rotation_search"] = turns.record();
-                result.details = json!({ "second_pin": record });
-                result.outcome = StepOutcome::NotAvailable {
-                    what: format!(
-                        "a rotation search of {} turns (±{k_rot}σ = ±{:.2}° about the first pin's axis in steps of {:.2}°; at most {MAX_TURNS}): localize {} better first (e.g. `touch localize`)",
-                        turns.turns.len(),
-                        (k_rot * turns.sigma).to_degrees(),
-                        turns.step.to_degrees(),
-                        target.name
-                    ),
-                };
-                return Ok(result);
-            }
-            result.log.approximations.push(format!(
-                "the second pin lies up to {:.2} mm ({k_rot}σ) from its hole once the first is found, beyond the {:.2} mm clearance: the pattern is repeated at {} turns about the first pin's axis, {:.2}° apart, over ±{:.2}°",
-                reach * 1e3,
-                clearance * 1e3,
-                turns.turns.len(),
-                turns.step.to_degrees(),
-                (k_rot * turns.sigma).to_degrees()
-            ));
-            record["rotation_search"] = turns.record();
-        } else {
-            result.log.approximations.push(format!(
-                "the second pin lies within {:.3} mm ({k_rot}σ) of its hole once the first is found, inside the {:.2} mm clearance: no rotation search is needed",
-                reach * 1e3,
-                clearance * 1e3
-            ));
         }
-        Some(record)
-    } else {
-        None
+        None => (RotationPlan::none(), None),
     };
 
     // 3. Region and pattern.
@@ -1052,6 +1115,51 @@ mod tests {
         assert!(
             (sampled / expected - 1.0).abs() < 0.03,
             "{sampled} vs {expected}"
+        );
+    }
+
+    #[test]
+    fn the_second_pin_is_planned_by_which_way_it_is_off() {
+        use super::{SecondPair, SecondPin, plan_second_pin};
+        // Pins 24 mm apart along y, 0.5 mm clearance, 0.5 mm spacing, 2σ.
+        let pair = SecondPair {
+            line: Vector2::new(0.0, 0.024),
+            target_out: 1.0,
+            clearance: 0.5e-3,
+            spacing: 0.5e-3,
+            k: 2.0,
+        };
+        let mut rng = StdRng::seed_from_u64(8);
+        let mut draws = |across: f64, along: f64| -> Vec<Vector2<f64>> {
+            (0..4000)
+                .map(|_| Vector2::new(across * normal(&mut rng), along * normal(&mut rng)))
+                .collect()
+        };
+        let turns = |plan: &SecondPin| match plan {
+            SecondPin::Planned { turns, .. } => Ok(turns.turns.len()),
+            SecondPin::Refused { what, .. } => Err(what.clone()),
+        };
+        // 0.1 mm either way: inside the clearance, one turn of 0.
+        assert_eq!(
+            turns(&plan_second_pin(&draws(1e-4, 1e-4), &pair, "obj1")),
+            Ok(1)
+        );
+        // 0.5 mm across the line (1.2°): ±2σ in 1.19° steps, five turns.
+        assert_eq!(
+            turns(&plan_second_pin(&draws(5e-4, 1e-5), &pair, "obj1")),
+            Ok(5)
+        );
+        // 0.4 mm along the line: no turn closes it.
+        let along = turns(&plan_second_pin(&draws(1e-5, 4e-4), &pair, "obj1"));
+        assert!(
+            along.as_ref().is_err_and(|w| w.contains("along that line")),
+            "{along:?}"
+        );
+        // 2 mm across (4.8°): 17 turns, more than the plan allows.
+        let wide = turns(&plan_second_pin(&draws(2e-3, 1e-5), &pair, "obj1"));
+        assert!(
+            wide.as_ref().is_err_and(|w| w.contains("touch localize")),
+            "{wide:?}"
         );
     }
 
