@@ -359,6 +359,153 @@ fn plan_second_pin(misalignments: &[Vector2<f64>], pair: &SecondPair, target: &s
     }
 }
 
+/// A pose turned by `a` about `axis` through `pivot` (the planned meeting
+/// point of the first pair): the held feature stays where it was.
+fn turned_about(
+    pose: &Isometry3<f64>,
+    pivot: &Point3<f64>,
+    axis: &Vector3<f64>,
+    a: f64,
+) -> Isometry3<f64> {
+    let q = UnitQuaternion::from_axis_angle(&Unit::new_normalize(*axis), a);
+    Isometry3::from_parts(
+        Translation3::from(pivot.coords + q * (pose.translation.vector - pivot.coords)),
+        q * pose.rotation,
+    )
+}
+
+/// The passes of a search and how to move between them.
+struct Passes<'a> {
+    /// Each pass: its turn, its points (offsets in the target's plane), and
+    /// where the points half a spacing across begin.
+    list: Vec<(usize, Vec<Vector2<f64>>, usize)>,
+    turns: &'a RotationPlan,
+    /// The tool pose above the first contact, before any turn.
+    start: Isometry3<f64>,
+    /// The turns' pivot, and the target feature's axis.
+    goal: Point3<f64>,
+    axis: Vector3<f64>,
+    /// How far above the contact the approach starts (m), free speed (m/s).
+    gap: f64,
+    free: f64,
+    approach: GuardedMove,
+    /// The target's orientation: its plane holds the offsets.
+    plane: UnitQuaternion<f64>,
+    speed: f64,
+    force: f64,
+    catch: f64,
+    timeout: f64,
+}
+
+/// What the passes did.
+struct Searched {
+    /// Per pass followed: its turn, whether it reached the points half a
+    /// spacing across, and the points it went through.
+    passes: Vec<(usize, bool, Vec<Vector2<f64>>)>,
+    found: bool,
+    /// Where the last approach touched (none when it met no resistance).
+    touched: Option<Isometry3<f64>>,
+    catches: usize,
+    /// From the first contact (s).
+    search_time: f64,
+    /// An approach went all the way down: the holes were over the pins.
+    no_resistance: bool,
+}
+
+/// Follows the passes in order until the depth drops or the time is out.
+/// A pass at the same turn as the one before goes on from where the press
+/// is; another turn lifts off, turns and approaches again. The clock
+/// starts at the first contact (the approach is not searching); later
+/// turns' lift-offs and approaches count. A fault comes with the search
+/// time so far, once the clock has started.
+fn search_passes(
+    ctx: &mut Context<'_>,
+    plan: &Passes<'_>,
+) -> Result<Searched, (crate::cell::CellError, Option<f64>)> {
+    let mut t0: Option<f64> = None;
+    let mut searched = Searched {
+        passes: Vec::new(),
+        found: false,
+        touched: None,
+        catches: 0,
+        search_time: 0.0,
+        no_resistance: false,
+    };
+    let down = Unit::new_normalize(-plan.axis);
+    for (index, (j, points, second_from)) in plan.list.iter().enumerate() {
+        let j = *j;
+        let turned = turned_about(&plan.start, &plan.goal, &plan.axis, -plan.turns.turns[j]);
+        if t0.is_some_and(|t0| ctx.cell.now() - t0 >= plan.timeout) {
+            break;
+        }
+        let elapsed = |ctx: &Context<'_>| t0.map(|t0| ctx.cell.now() - t0);
+        let same_turn = index > 0 && plan.list[index - 1].0 == j;
+        if index > 0 && !same_turn {
+            // Up off the pins, turned, and down again.
+            let here = ctx.cell(|c| c.tool_pose()).map_err(|e| (e, elapsed(ctx)))?;
+            let lifted = Isometry3::from_parts(
+                Translation3::from(here.translation.vector + plan.axis * plan.gap),
+                here.rotation,
+            );
+            for (pose, v) in [(lifted, APPROACH_SPEED), (turned, plan.free)] {
+                ctx.cell(|c| c.move_to(&pose, v))
+                    .map_err(|e| (e, elapsed(ctx)))?;
+            }
+        }
+        let contact = match searched.touched.filter(|_| same_turn) {
+            Some(pose) => pose,
+            None => match ctx
+                .cell(|c| c.guarded_move(&plan.approach))
+                .map_err(|e| (e, elapsed(ctx)))?
+            {
+                GuardedOutcome::Contact { base_from_tool, .. } => base_from_tool,
+                GuardedOutcome::NoContact { .. } => {
+                    searched.no_resistance = true;
+                    searched.touched = None;
+                    searched.found = true;
+                    searched.passes.push((j, false, Vec::new()));
+                    break;
+                }
+            },
+        };
+        searched.touched = Some(contact);
+        let t0 = *t0.get_or_insert(ctx.cell.now());
+        let centre = contact.translation.vector;
+        let waypoints: Vec<Point3<f64>> = points
+            .iter()
+            .map(|q| Point3::from(centre - plan.plane * Vector3::new(q.x, q.y, 0.0)))
+            .collect();
+        let press = Press {
+            speed: plan.speed,
+            force: plan.force,
+            down,
+            lift: plan.axis * LIFT_OFF,
+            catch: plan.catch,
+            approach: &plan.approach,
+            deadline: t0 + plan.timeout,
+        };
+        let (reached, hit) = press_along(
+            ctx,
+            &waypoints,
+            turned.rotation,
+            &press,
+            &mut searched.catches,
+        )
+        .map_err(|e| (e, Some(ctx.cell.now() - t0)))?;
+        searched.passes.push((
+            j,
+            reached >= *second_from,
+            points[..(reached + 1).min(points.len())].to_vec(),
+        ));
+        if hit {
+            searched.found = true;
+            break;
+        }
+    }
+    searched.search_time = t0.map_or(0.0, |t0| ctx.cell.now() - t0);
+    Ok(searched)
+}
+
 /// How a search presses along its path.
 struct Press<'a> {
     /// Path speed (m/s) and press force (N).
@@ -790,15 +937,7 @@ pub(super) fn insert(ctx: &mut Context<'_>, insert: &Insert) -> Result<StepResul
         Translation3::from(contact_tool.translation.vector + axis * gap),
         rotation,
     );
-    // A pose turned by `a` about the target feature's axis through the
-    // planned meeting point: the held feature stays where it was.
-    let about_axis = |pose: &Isometry3<f64>, a: f64| {
-        let q = UnitQuaternion::from_axis_angle(&Unit::new_normalize(axis), a);
-        Isometry3::from_parts(
-            Translation3::from(goal.coords + q * (pose.translation.vector - goal.coords)),
-            q * pose.rotation,
-        )
-    };
+    let about_axis = |pose: &Isometry3<f64>, a: f64| turned_about(pose, &goal, &axis, a);
     // How far off its mate the second feature may be at a turn and still go
     // in: the first may sit anywhere within the clearance c of its own
     // mate, so both go in where two discs of radius c, `m` apart, overlap.
@@ -871,102 +1010,44 @@ pub(super) fn insert(ctx: &mut Context<'_>, insert: &Insert) -> Result<StepResul
             .chain((0..n).map(|j| (j, shifted.clone(), 0)))
             .collect()
     };
-    let catch = CATCH_FRACTION * ctx.description.limits.max_force_n;
-    // The search's clock starts at the first contact (the approach is not
-    // searching); later turns' lift-offs and approaches count.
-    let mut t0: Option<f64> = None;
-    let mut catches = 0;
-    let mut touched = None;
-    // Per pass followed: its turn and the points it went through.
-    let mut searched: Vec<(usize, bool, Vec<Vector2<f64>>)> = Vec::new();
-    let mut found = false;
-    for (index, (j, points, second_from)) in passes.iter().enumerate() {
-        let j = *j;
-        let a = -turns.turns[j];
-        let turned = about_axis(&start, a);
-        if t0.is_some_and(|t0| ctx.cell.now() - t0 >= options.timeout) {
-            break;
-        }
-        // A pass at the same turn as the one before goes on from where the
-        // press is; another turn lifts off, turns and approaches again.
-        let same_turn = index > 0 && passes[index - 1].0 == j;
-        if index > 0 && !same_turn {
-            // Up off the pins, turned, and down again.
-            let here = match ctx.cell(|c| c.tool_pose()) {
-                Ok(pose) => pose,
-                Err(error) => {
-                    result.details = details;
-                    return Ok(result.fault(error));
-                }
-            };
-            let lifted = Isometry3::from_parts(
-                Translation3::from(here.translation.vector + axis * gap),
-                here.rotation,
-            );
-            for (pose, v) in [(lifted, APPROACH_SPEED), (turned, free)] {
-                if let Err(error) = ctx.cell(|c| c.move_to(&pose, v)) {
-                    result.details = details;
-                    return Ok(result.fault(error));
-                }
+    let plan = Passes {
+        list: passes,
+        turns: &turns,
+        start,
+        goal,
+        axis,
+        gap,
+        free,
+        approach,
+        plane: target_mean.rotation,
+        speed,
+        force: options.force,
+        catch: CATCH_FRACTION * ctx.description.limits.max_force_n,
+        timeout: options.timeout,
+    };
+    let Searched {
+        passes: searched,
+        found,
+        touched,
+        catches,
+        search_time,
+        no_resistance,
+    } = match search_passes(ctx, &plan) {
+        Ok(searched) => searched,
+        Err((error, elapsed)) => {
+            if let Some(elapsed) = elapsed {
+                details["search_time_s"] = json!(elapsed);
             }
+            result.details = details;
+            return Ok(result.fault(error));
         }
-        let contact = match touched.filter(|_| same_turn) {
-            Some(pose) => pose,
-            None => match ctx.cell(|c| c.guarded_move(&approach)) {
-                Ok(GuardedOutcome::Contact { base_from_tool, .. }) => base_from_tool,
-                Ok(GuardedOutcome::NoContact { .. }) => {
-                    result.log.approximations.push(
-                    "the approach met no resistance: the hole passed over the pin without a search"
-                        .to_string(),
-                );
-                    touched = None;
-                    found = true;
-                    searched.push((j, false, Vec::new()));
-                    break;
-                }
-                Err(error) => {
-                    result.details = details;
-                    return Ok(result.fault(error));
-                }
-            },
-        };
-        touched = Some(contact);
-        let t0 = *t0.get_or_insert(ctx.cell.now());
-        let centre = contact.translation.vector;
-        let lateral = |q: &Vector2<f64>| {
-            let shift = target_mean.rotation * Vector3::new(q.x, q.y, 0.0);
-            Point3::from(centre - shift)
-        };
-        let waypoints: Vec<Point3<f64>> = points.iter().map(lateral).collect();
-        let press = Press {
-            speed,
-            force: options.force,
-            down,
-            lift: axis * LIFT_OFF,
-            catch,
-            approach: &approach,
-            deadline: t0 + options.timeout,
-        };
-        let (reached, hit) =
-            match press_along(ctx, &waypoints, turned.rotation, &press, &mut catches) {
-                Ok(pressed) => pressed,
-                Err(error) => {
-                    details["search_time_s"] = json!(ctx.cell.now() - t0);
-                    result.details = details;
-                    return Ok(result.fault(error));
-                }
-            };
-        searched.push((
-            j,
-            reached >= *second_from,
-            points[..(reached + 1).min(points.len())].to_vec(),
-        ));
-        if hit {
-            found = true;
-            break;
-        }
+    };
+    if no_resistance {
+        result.log.approximations.push(
+            "the approach met no resistance: the hole passed over the pin without a search"
+                .to_string(),
+        );
     }
-    let search_time = t0.map_or(0.0, |t0| ctx.cell.now() - t0);
     let path_length: f64 = searched
         .iter()
         .map(|(_, _, p)| p.windows(2).map(|p| (p[1] - p[0]).norm()).sum::<f64>())
