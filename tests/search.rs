@@ -262,3 +262,20 @@ fn the_feature_offset_belief_matches_monte_carlo() {
     println!("decoupled model error {decoupled_error:.2}");
     assert!(decoupled_error > 1.0);
 }
+
+#[test]
+fn a_belief_tighter_than_the_grid_is_found_at_once() {
+    // σ = 1 µm: the 3σ region is smaller than a grid cell; its centre
+    // stands for it, and the pattern starts there.
+    let cov = Matrix2::identity() * 1e-12;
+    let region = Ellipse::sigma(Vector2::new(0.1, 0.2), &cov, 3.0);
+    for pattern in [
+        Pattern::circular(region, W),
+        Pattern::elliptical(region, &cov, W),
+    ] {
+        let coverage = pattern.coverage(&cov);
+        assert!(coverage.expected_length < 1e-9, "{coverage:?}");
+        assert!(coverage.largest_gap <= W / 2.0, "{coverage:?}");
+        assert!(coverage.covered_mass > 0.98, "{coverage:?}");
+    }
+}

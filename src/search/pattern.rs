@@ -252,6 +252,41 @@ fn stadium(
     path.into_iter().map(|u| region.to_plane(u)).collect()
 }
 
+/// Along the polyline through `waypoints`: the first arc length at which
+/// it comes within `√capture2` of `q` (if it does), and its nearest
+/// distance to `q` (up to the hit only, when `stop_at_hit`).
+fn polyline_hit(
+    waypoints: &[Vector2<f64>],
+    q: Vector2<f64>,
+    capture2: f64,
+    stop_at_hit: bool,
+) -> (Option<f64>, f64) {
+    let (mut s, mut hit, mut nearest2) = (0.0, None, f64::INFINITY);
+    let single = (waypoints.len() == 1).then(|| [waypoints[0], waypoints[0]]);
+    let pairs = waypoints.windows(2).map(|p| [p[0], p[1]]).chain(single);
+    for [a, b] in pairs {
+        let length = (b - a).norm();
+        let d = q - a;
+        let t = if length > 0.0 {
+            d.dot(&(b - a)) / length
+        } else {
+            0.0
+        };
+        let across2 = (d.norm_squared() - t * t).max(0.0);
+        let closest = t.clamp(0.0, length);
+        let d2 = across2 + (t - closest).powi(2);
+        nearest2 = nearest2.min(d2);
+        if hit.is_none() && d2 <= capture2 {
+            hit = Some(s + (t - (capture2 - across2).sqrt()).max(0.0));
+            if stop_at_hit {
+                break;
+            }
+        }
+        s += length;
+    }
+    (hit, nearest2.sqrt())
+}
+
 /// An Archimedean spiral `r = w θ / 2π` from the region's centre, out
 /// until it covers the region.
 fn archimedean(region: &Ellipse, capture_width: f64) -> Vec<Vector2<f64>> {
@@ -436,6 +471,12 @@ impl Pattern {
     /// comes within `w / 2`.
     fn coverage_on(&self, cov: &Matrix2<f64>, cell: f64, w: f64) -> Coverage {
         let region = &self.region;
+        // At least two cells across the region's half-axes (a belief tighter
+        // than the grid), but no finer than w/64.
+        let cell = cell
+            .min(region.minor / 2.0)
+            .min(region.major / 2.0)
+            .max(w / 64.0);
         let (nx, ny) = (
             (2.0 * region.major / cell).ceil() as usize + 1,
             (2.0 * region.minor / cell).ceil() as usize + 1,
@@ -520,6 +561,17 @@ impl Pattern {
                 }
             }
         }
+        if total == 0.0 {
+            // A region smaller than a cell: its centre stands for it.
+            let (hit, distance) =
+                polyline_hit(&self.waypoints, region.centre, (w / 2.0).powi(2), false);
+            total = 1.0;
+            gap = distance;
+            if let Some(s) = hit {
+                weighted = s;
+                mass = 1.0;
+            }
+        }
         // The region's mass under the Gaussian, from the Mahalanobis radius
         // of its boundary (exact when the region is the Gaussian's level set).
         let boundary = Vector2::new(0.0, region.minor) - centre;
@@ -552,25 +604,7 @@ impl Pattern {
     ) -> f64 {
         let l = cov.cholesky().map(|c| c.l()).unwrap_or_else(Matrix2::zeros);
         let capture2 = (self.spacing / 2.0).powi(2);
-        let first_hit = |hole: Vector2<f64>| {
-            let mut s = 0.0;
-            for p in self.waypoints.windows(2) {
-                let length = (p[1] - p[0]).norm();
-                let q = hole - p[0];
-                let t = if length > 0.0 {
-                    q.dot(&(p[1] - p[0])) / length
-                } else {
-                    0.0
-                };
-                let across2 = (q.norm_squared() - t * t).max(0.0);
-                let closest = t.clamp(0.0, length);
-                if across2 + (t - closest).powi(2) <= capture2 {
-                    return Some(s + (t - (capture2 - across2).sqrt()).max(0.0));
-                }
-                s += length;
-            }
-            None
-        };
+        let first_hit = |hole: Vector2<f64>| polyline_hit(&self.waypoints, hole, capture2, true).0;
         let (mut total, mut count) = (0.0, 0usize);
         for _ in 0..n {
             let z = Vector2::new(rng.sample(StandardNormal), rng.sample(StandardNormal));
