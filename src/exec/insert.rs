@@ -190,12 +190,15 @@ impl RotationPlan {
     /// The first turn, in search order, that brings draw `i`'s second
     /// feature within `half_width` of its mate (its arc `L |ψ − ψⱼ|`).
     fn first_turn_of(&self, i: usize, half_width: f64) -> Option<usize> {
-        let Some(psi) = self.psi.get(i) else {
-            return Some(0);
-        };
-        self.turns
-            .iter()
-            .position(|t| self.spacing * (t - psi).abs() <= half_width)
+        (0..self.turns.len()).find(|&j| self.catches(j, i, half_width))
+    }
+
+    /// Whether turn `j` brings draw `i`'s second feature within
+    /// `half_width` of its mate (always, without a rotation search).
+    fn catches(&self, j: usize, i: usize, half_width: f64) -> bool {
+        self.psi
+            .get(i)
+            .is_none_or(|psi| self.spacing * (self.turns[j] - psi).abs() <= half_width)
     }
 
     /// The expected number of turns searched before the one that catches
@@ -1076,10 +1079,8 @@ pub(super) fn insert(ctx: &mut Context<'_>, insert: &Insert) -> Result<StepResul
             .enumerate()
             .filter(|(i, o)| {
                 searched.iter().any(|(j, _, points)| {
-                    let caught = turns.psi.get(*i).is_none_or(|psi| {
-                        turns.spacing * (turns.turns[*j] - psi).abs() <= second_reach
-                    });
-                    caught && points.iter().any(|p| (p - *o).norm_squared() <= r2)
+                    turns.catches(*j, *i, second_reach)
+                        && points.iter().any(|p| (p - *o).norm_squared() <= r2)
                 })
             })
             .count();
