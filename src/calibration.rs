@@ -23,7 +23,7 @@
 
 use crate::cell::description::PoseDescription;
 use crate::estimate::handeye::{self, HandEye, HandEyeNoise, Station};
-use crate::exec::trace::rows;
+use crate::record::rows;
 use nalgebra::{Isometry3, Matrix3, Matrix4, Rotation3, Translation3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 

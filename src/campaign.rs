@@ -203,18 +203,22 @@ impl TrialRecord {
     /// The record of one trace.
     pub fn of(variant: &str, trace: &Trace) -> TrialRecord {
         let failed = trace.steps.iter().find(|s| !s.outcome.is_ok());
-        let insert = trace.steps.iter().rev().find(|s| s.verb == "insert");
-        let number = |key: &str| insert.and_then(|s| s.details.get(key)?.as_f64());
-        let found = insert.is_some_and(|s| s.outcome == StepOutcome::Ok);
+        let step = trace
+            .steps
+            .iter()
+            .rev()
+            .find(|s| s.details.insert().is_some());
+        let insert = step.and_then(|s| s.details.insert());
+        let found = step.is_some_and(|s| s.outcome == StepOutcome::Ok);
         TrialRecord {
             variant: variant.to_string(),
             seed: trace.seed,
             succeeded: trace.outcome != RunOutcome::StepFailed,
             failure: failed.map(|s| format!("line {}: {} ({})", s.line, s.verb, s.outcome.word())),
-            search_time_s: if found { number("search_time_s") } else { None },
-            predicted_s: number("predicted_expected_time_s"),
-            lower_bound_s: number("lower_bound_s"),
-            sigma_ratio: number("sigma_ratio"),
+            search_time_s: insert.and_then(|i| i.search_time_s).filter(|_| found),
+            predicted_s: insert.and_then(|i| i.predicted_expected_time_s),
+            lower_bound_s: insert.and_then(|i| i.lower_bound_s()),
+            sigma_ratio: insert.and_then(|i| i.sigma_ratio),
             cell_time_s: trace.steps.iter().map(|s| s.cell_time_s).sum(),
         }
     }

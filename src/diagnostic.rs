@@ -3,7 +3,7 @@
 //! only at the edge, through [`render`], so tests compare plain data or
 //! colourless renderings.
 
-use crate::syntax::Span;
+use crate::span::Span;
 use std::fmt;
 
 /// How bad a diagnostic is.
@@ -62,7 +62,7 @@ impl Diagnostic {
     ///
     /// ```
     /// use sigmatask::diagnostic::Diagnostic;
-    /// use sigmatask::syntax::Span;
+    /// use sigmatask::span::Span;
     /// let d = Diagnostic::error("sigmatask::check::unknown_part", "unknown part `obj3`")
     ///     .with_label(Span::new(10, 14), "not declared")
     ///     .with_help("declare it with `part obj3 = box(…)`");
@@ -101,7 +101,7 @@ impl Diagnostic {
     ///
     /// ```
     /// use sigmatask::diagnostic::{render, Diagnostic, Elsewhere, Style};
-    /// use sigmatask::syntax::Span;
+    /// use sigmatask::span::Span;
     /// let cell = "name = \"c\"\nmax_openi\n";
     /// let d = Diagnostic::error("sigmatask::check::cell_file", "c.toml is not valid")
     ///     .with_label(Span::new(12, 20), "this cell description")
@@ -258,7 +258,7 @@ pub enum Style {
 ///
 /// ```
 /// use sigmatask::diagnostic::{render, Diagnostic, Style};
-/// use sigmatask::syntax::Span;
+/// use sigmatask::span::Span;
 /// let source = "task t\nrelease obj9\n";
 /// let d = Diagnostic::error("sigmatask::check::unknown_part", "unknown part `obj9`")
 ///     .with_label(Span::new(15, 19), "not declared");

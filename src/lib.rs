@@ -9,8 +9,8 @@
 //!
 //! ```
 //! use nalgebra::{Isometry3, Matrix3};
-//! use sigmatask::cell::{scripted::ScriptedCell, Observation};
-//! use sigmatask::exec::{run, ExecConfig, RunOutcome};
+//! use sigmatask::{ExecConfig, Observation, RunOutcome};
+//! use sigmatask::cell::scripted::ScriptedCell;
 //!
 //! let source = "\
 //! task demo
@@ -21,7 +21,6 @@
 //! // Parse and check: every error at once, or a typed task.
 //! let compiled = sigmatask::compile(source, None);
 //! assert!(compiled.diagnostics.is_empty());
-//! let task = compiled.task.expect("the task checks");
 //!
 //! // Run it against a cell: here one that replays a camera's pose estimate.
 //! let estimate = Observation::Pose {
@@ -30,9 +29,11 @@
 //!     cov_trans: Matrix3::identity() * 1e-6,
 //! };
 //! let mut cell = ScriptedCell::new().with_observation("obj1", estimate);
-//! let trace = run(&task, &compiled.cell, &mut cell, &ExecConfig::default()).unwrap();
-//! assert_eq!(trace.outcome, RunOutcome::Succeeded);
-//! assert!(trace.steps[0].parts["obj1"].sigma_part_frame.x_m < 3e-3);
+//! let done = compiled.run(&mut cell, &ExecConfig::default()).unwrap();
+//! assert_eq!(done.trace.outcome, RunOutcome::Succeeded);
+//! // The final belief of each part, as a Gaussian in the base.
+//! let obj1 = done.gaussian("obj1").unwrap();
+//! assert!(obj1.cov_trans()[(0, 0)].sqrt() < 3e-3);
 //! ```
 
 #![forbid(unsafe_code)]
@@ -40,16 +41,32 @@
 
 pub mod belief;
 pub mod calibration;
-pub mod campaign;
 pub mod cell;
 pub mod check;
 pub mod diagnostic;
 pub mod estimate;
 pub mod exec;
-pub mod plot;
+pub mod model;
+pub mod plan;
+pub mod record;
 pub mod search;
+pub mod span;
 pub mod suggest;
 pub mod syntax;
+
+/// The command line's campaigns: not part of the library's API.
+#[doc(hidden)]
+pub mod campaign;
+/// The command line's pictures: not part of the library's API.
+#[doc(hidden)]
+pub mod plot;
+
+pub use belief::{Particles, PoseGaussian};
+pub use cell::{CancelToken, Cell, CellDescription, CellError, GroundTruth, Observation};
+pub use diagnostic::Diagnostic;
+pub use exec::{
+    BeliefStore, ExecConfig, ExecError, Frame, PartBelief, RunOutcome, StepOutcome, Trace,
+};
 
 use std::path::Path;
 
@@ -63,6 +80,61 @@ pub struct Compiled {
     pub diagnostics: Vec<diagnostic::Diagnostic>,
     /// The description of the cell the task was checked against.
     pub cell: cell::CellDescription,
+}
+
+/// A finished run: its trace and every part's belief at its end.
+#[derive(Debug, Clone)]
+pub struct Run {
+    /// The trace, step by step.
+    pub trace: Trace,
+    /// Every part's belief when the run ended (also after a failed step: the
+    /// beliefs as the last step that ran left them).
+    pub beliefs: BeliefStore,
+}
+
+impl Run {
+    /// A part's final belief as a Gaussian in its frame (base, or gripper
+    /// for a held part): particles are fitted by their moments.
+    pub fn gaussian(&self, part: &str) -> Option<PoseGaussian> {
+        self.beliefs
+            .gaussian(part, &belief::FitConfig::default())
+            .map(|(_, g)| g)
+    }
+}
+
+/// Why a compiled task did not run.
+#[derive(Debug, Clone, thiserror::Error)]
+pub enum RunError {
+    /// The task has errors, or steps this build cannot run: nothing moved.
+    #[error("the task cannot run: {} error(s)", .0.iter().filter(|d| d.is_error()).count())]
+    Refused(Vec<Diagnostic>),
+    /// Misuse during the run (a description that cannot serve the task).
+    #[error(transparent)]
+    Exec(#[from] ExecError),
+}
+
+impl Compiled {
+    /// Runs the checked task against `cell` with the description it was
+    /// checked against. Nothing moves unless the task checked and every
+    /// step can run in this build (the preflight is part of the run); the
+    /// result holds the trace and every part's final belief.
+    pub fn run(&self, cell: &mut dyn Cell, config: &ExecConfig) -> Result<Run, RunError> {
+        let mut refused: Vec<Diagnostic> = self
+            .diagnostics
+            .iter()
+            .filter(|d| d.is_error())
+            .cloned()
+            .collect();
+        let Some(task) = self.task.as_ref() else {
+            return Err(RunError::Refused(refused));
+        };
+        refused.extend(exec::preflight(task));
+        if !refused.is_empty() {
+            return Err(RunError::Refused(refused));
+        }
+        let (trace, beliefs) = exec::execute(task, &self.cell, cell, config)?;
+        Ok(Run { trace, beliefs })
+    }
 }
 
 /// A cell file's parse error also drawn where it is in the file.

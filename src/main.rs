@@ -27,6 +27,7 @@ macro_rules! outln {
 
 use clap::{Parser, Subcommand};
 use rayon::prelude::*;
+use sigmatask::cell::CancelToken;
 use sigmatask::diagnostic::{self, Diagnostic, Style};
 use sigmatask::exec::{ExecConfig, RunOutcome, Trace};
 use std::io::IsTerminal;
@@ -58,7 +59,9 @@ enum Command {
     /// Run a task in its cell and print the step table and expectations.
     ///
     /// Exit status: 0 when every step and expectation passes, 1 when a step
-    /// or an expectation fails, 2 on bad input.
+    /// or an expectation fails, 2 on bad input, 130 when Ctrl-C cancelled
+    /// the run (the motion in progress stops; `--json` gets the partial
+    /// trace).
     Run {
         /// The task file.
         file: PathBuf,
@@ -137,11 +140,36 @@ enum Command {
         #[arg(long)]
         plot: Option<PathBuf>,
     },
+    /// Print the JSON Schema of a run's trace (`run --json`), generated
+    /// from its types: `docs/trace.schema.json` is this output.
+    Schema,
+}
+
+/// The exit status of a run Ctrl-C cancelled (128 + SIGINT, as a shell
+/// reports it).
+const CANCELLED: u8 = 130;
+
+/// The token Ctrl-C cancels: the first Ctrl-C stops the motion in progress
+/// and lets the run end with its partial trace; a second one exits at once.
+fn cancel_on_ctrl_c() -> CancelToken {
+    let token = CancelToken::new();
+    let handler = token.clone();
+    let installed = ctrlc::set_handler(move || {
+        if handler.is_cancelled() {
+            std::process::exit(i32::from(CANCELLED));
+        }
+        handler.cancel();
+    });
+    if let Err(error) = installed {
+        eprintln!("warning: Ctrl-C cannot cancel this run: {error}");
+    }
+    token
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    match cli.command {
+    let cancel = cancel_on_ctrl_c();
+    let code = match cli.command {
         Command::Check { files } => check(&files),
         Command::Run {
             file,
@@ -155,8 +183,9 @@ fn main() -> ExitCode {
             seed,
             json.as_deref(),
             plot.as_deref(),
+            &cancel,
         ),
-        Command::Test { paths, runs, seed } => test(&paths, runs, seed),
+        Command::Test { paths, runs, seed } => test(&paths, runs, seed, &cancel),
         Command::Calibrate { pairs, out } => calibrate(&pairs, out.as_deref()),
         Command::Campaign {
             file,
@@ -176,8 +205,18 @@ fn main() -> ExitCode {
             seed,
             cell: cell.as_deref(),
             plot: plot.as_deref(),
+            cancel: &cancel,
         }),
+        Command::Schema => {
+            out!("{}", Trace::json_schema());
+            ExitCode::SUCCESS
+        }
+    };
+    if cancel.is_cancelled() {
+        eprintln!("cancelled");
+        return ExitCode::from(CANCELLED);
     }
+    code
 }
 
 fn style() -> Style {
@@ -192,7 +231,6 @@ const WIDTH: usize = 100;
 
 /// A task ready to run: its source, its checked form and its cell.
 struct Prepared {
-    source: String,
     compiled: sigmatask::Compiled,
 }
 
@@ -221,10 +259,10 @@ fn prepare(file: &Path, cell: Option<&Path>) -> Result<Prepared, ExitCode> {
         );
         return Err(ExitCode::from(2));
     }
-    Ok(Prepared { source, compiled })
+    Ok(Prepared { compiled })
 }
 
-fn run_once(prepared: &Prepared, seed: u64) -> Result<Trace, String> {
+fn run_once(prepared: &Prepared, seed: u64, cancel: &CancelToken) -> Result<Trace, String> {
     let task = prepared
         .compiled
         .task
@@ -234,6 +272,7 @@ fn run_once(prepared: &Prepared, seed: u64) -> Result<Trace, String> {
         sigmatask::cell::open(&prepared.compiled.cell, seed).map_err(|e| e.to_string())?;
     let config = ExecConfig {
         seed,
+        cancel: cancel.clone(),
         ..ExecConfig::default()
     };
     sigmatask::exec::run(task, &prepared.compiled.cell, &mut cell, &config)
@@ -257,13 +296,13 @@ fn run(
     seed: u64,
     json: Option<&Path>,
     plot: Option<&Path>,
+    cancel: &CancelToken,
 ) -> ExitCode {
     let prepared = match prepare(file, cell) {
         Ok(p) => p,
         Err(code) => return code,
     };
-    let _ = &prepared.source;
-    let trace = match run_once(&prepared, seed) {
+    let trace = match run_once(&prepared, seed, cancel) {
         Ok(trace) => trace,
         Err(message) => {
             eprintln!("error: {message}");
@@ -286,6 +325,8 @@ fn run(
         RunOutcome::Succeeded => "succeeded",
         RunOutcome::ExpectationFailed => "an expectation failed",
         RunOutcome::StepFailed => "a step failed",
+        RunOutcome::Cancelled => "cancelled",
+        _ => "ended",
     };
     outln!(
         "\n{}: {verdict} (seed {seed}, cell {})",
@@ -325,7 +366,7 @@ fn task_files(paths: &[PathBuf]) -> Vec<PathBuf> {
     out
 }
 
-fn test(paths: &[PathBuf], runs: u64, seed: u64) -> ExitCode {
+fn test(paths: &[PathBuf], runs: u64, seed: u64, cancel: &CancelToken) -> ExitCode {
     let files = task_files(paths);
     if files.is_empty() {
         eprintln!("error: no task files under {paths:?}");
@@ -345,7 +386,7 @@ fn test(paths: &[PathBuf], runs: u64, seed: u64) -> ExitCode {
         };
         let traces: Vec<Result<Trace, String>> = (0..runs)
             .into_par_iter()
-            .map(|i| run_once(&prepared, seed + i))
+            .map(|i| run_once(&prepared, seed + i, cancel))
             .collect();
         let traces: Vec<Trace> = match traces.into_iter().collect() {
             Ok(t) => t,
@@ -439,6 +480,7 @@ struct CampaignArgs<'a> {
     seed: u64,
     cell: Option<&'a Path>,
     plot: Option<&'a Path>,
+    cancel: &'a CancelToken,
 }
 
 fn campaign(args: &CampaignArgs<'_>) -> ExitCode {
@@ -487,13 +529,7 @@ fn campaign(args: &CampaignArgs<'_>) -> ExitCode {
             );
             return ExitCode::from(2);
         }
-        prepared.push((
-            variant.name.clone(),
-            Prepared {
-                source: variant.source.clone(),
-                compiled,
-            },
-        ));
+        prepared.push((variant.name.clone(), Prepared { compiled }));
     }
     let jobs: Vec<(usize, u64)> = (0..prepared.len())
         .flat_map(|v| (0..args.trials.max(1)).map(move |i| (v, i)))
@@ -506,7 +542,7 @@ fn campaign(args: &CampaignArgs<'_>) -> ExitCode {
         jobs.par_iter()
             .map(|&(v, i)| {
                 let (name, task) = &prepared[v];
-                let outcome = run_once(task, args.seed + i)
+                let outcome = run_once(task, args.seed + i, args.cancel)
                     .map(|trace| sigmatask::campaign::TrialRecord::of(name, &trace));
                 bar.inc(1);
                 outcome

@@ -102,43 +102,37 @@ fn belief_panel(step: &StepRecord, name: &str, record: &PartRecord) -> Panel {
     panel
 }
 
-fn pair(value: &serde_json::Value) -> Option<(f64, f64)> {
-    Some((value.get(0)?.as_f64()? * 1e3, value.get(1)?.as_f64()? * 1e3))
+/// A point of the trace (m) in mm.
+fn mm(point: &[f64; 2]) -> (f64, f64) {
+    (point[0] * 1e3, point[1] * 1e3)
 }
 
 fn search_panel(step: &StepRecord) -> Option<Panel> {
-    let d = &step.details;
-    let region = d.get("region")?;
-    let centre = pair(region.get("centre_m")?)?;
-    let (major, minor, angle) = (
-        region.get("major_m")?.as_f64()?,
-        region.get("minor_m")?.as_f64()?,
-        region.get("angle_rad")?.as_f64()?,
+    let d = step.details.insert()?;
+    let region = d.region.as_ref()?;
+    let region_outline = outline(
+        mm(&region.centre_m),
+        region.major_m,
+        region.minor_m,
+        region.angle_rad,
     );
-    let region_outline = outline(centre, major, minor, angle);
-    let path: Vec<(f64, f64)> = d
-        .get("path_m")?
-        .as_array()?
-        .iter()
-        .filter_map(pair)
-        .collect();
+    let path: Vec<(f64, f64)> = d.path_m.as_ref()?.iter().map(mm).collect();
     let mut panel = Panel {
         title: format!(
             "{} insert: offset searched (mm), {} s",
             step.index + 1,
-            d.get("search_time_s")
-                .and_then(|t| t.as_f64())
+            d.search_time_s
                 .map_or_else(|| "—".to_string(), |t| format!("{t:.1}"))
         ),
         curves: vec![(region_outline, REGION), (path, BELIEF)],
         dots: Vec::new(),
         marks: Vec::new(),
     };
-    if let Some(found) = d.get("found_at_offset_m").and_then(pair) {
-        panel.marks.push((found, BLACK));
+    if let Some(found) = &d.found_at_offset_m {
+        panel.marks.push((mm(found), BLACK));
     }
-    if let Some(truth) = d.get("true_offset_m").and_then(pair) {
-        panel.marks.push((truth, TRUTH));
+    if let Some(truth) = &d.true_offset_m {
+        panel.marks.push((mm(truth), TRUTH));
     }
     Some(panel)
 }

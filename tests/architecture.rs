@@ -123,11 +123,7 @@ fn module_boundaries_hold() {
         &["pest::", "pest_derive"],
         &["syntax/parser.rs"],
     ));
-    violations.extend(forbid(
-        "",
-        &["miette::"],
-        &["diagnostic.rs", "syntax/span.rs"],
-    ));
+    violations.extend(forbid("", &["miette::"], &["diagnostic.rs", "span.rs"]));
     // Only the pictures draw.
     violations.extend(forbid("", &["plotters"], &["plot.rs"]));
     assert!(
@@ -135,6 +131,170 @@ fn module_boundaries_hold() {
         "boundary violations:\n{}",
         violations.join("\n")
     );
+}
+
+/// The modules a file's code names: `crate::NAME`, the names of a grouped
+/// `crate::{A, B::c}`, and `super::NAME` where `super` is the crate root.
+fn named_modules(text: &str, super_is_root: bool) -> std::collections::BTreeSet<String> {
+    let mut names = std::collections::BTreeSet::new();
+    let prefixes: &[&str] = if super_is_root {
+        &["crate::", "super::"]
+    } else {
+        &["crate::"]
+    };
+    for prefix in prefixes {
+        let mut rest = text;
+        while let Some(at) = rest.find(prefix) {
+            let after = &rest[at + prefix.len()..];
+            if let Some(group) = after.strip_prefix('{') {
+                // Every top-level name of the group, at brace depth 0.
+                let (mut depth, mut name, mut at_start) = (0usize, String::new(), true);
+                for c in group.chars() {
+                    match c {
+                        '{' => depth += 1,
+                        '}' if depth == 0 => break,
+                        '}' => depth -= 1,
+                        ',' if depth == 0 => at_start = true,
+                        c if depth == 0 && at_start && (c.is_alphanumeric() || c == '_') => {
+                            name.push(c)
+                        }
+                        _ if depth == 0 && at_start && !name.is_empty() => {
+                            names.insert(std::mem::take(&mut name));
+                            at_start = false;
+                        }
+                        _ => {}
+                    }
+                }
+                if !name.is_empty() {
+                    names.insert(name);
+                }
+            } else {
+                let name: String = after
+                    .chars()
+                    .take_while(|c| c.is_alphanumeric() || *c == '_')
+                    .collect();
+                if !name.is_empty() {
+                    names.insert(name);
+                }
+            }
+            rest = after;
+        }
+    }
+    names
+}
+
+/// The top-level modules of `src/` and the top-level modules each names.
+fn module_graph() -> std::collections::BTreeMap<String, std::collections::BTreeSet<String>> {
+    let root = src();
+    let mut graph = std::collections::BTreeMap::new();
+    for file in rust_files(&root) {
+        let relative = file.strip_prefix(&root).unwrap_or(&file).to_path_buf();
+        let parts: Vec<String> = relative
+            .with_extension("")
+            .iter()
+            .map(|p| p.to_string_lossy().to_string())
+            .collect();
+        let top = parts[0].clone();
+        if top == "lib" || top == "main" {
+            continue;
+        }
+        // `super` is the crate root in src/NAME.rs and src/NAME/mod.rs.
+        let super_is_root = parts.len() == 1 || (parts.len() == 2 && parts[1] == "mod");
+        let names = named_modules(&code(&file), super_is_root);
+        let entry: &mut std::collections::BTreeSet<String> = graph.entry(top.clone()).or_default();
+        entry.extend(names.into_iter().filter(|n| *n != top && n != "self"));
+    }
+    graph
+}
+
+#[test]
+fn the_layers_depend_only_downwards_and_never_in_a_cycle() {
+    let graph = module_graph();
+    // Each module and what it may name; anything else is a violation.
+    let allowed: &[(&str, &[&str])] = &[
+        ("span", &[]),
+        ("suggest", &[]),
+        ("model", &[]),
+        ("belief", &[]),
+        ("diagnostic", &["span"]),
+        ("syntax", &["span", "diagnostic", "suggest"]),
+        ("check", &["span", "syntax", "diagnostic", "suggest"]),
+        ("search", &["belief"]),
+        ("record", &["search"]),
+        ("estimate", &["belief", "model"]),
+        ("plan", &["belief", "model", "record", "search"]),
+        ("cell", &["model"]),
+        (
+            "exec",
+            &[
+                "belief",
+                "cell",
+                "check",
+                "diagnostic",
+                "estimate",
+                "model",
+                "plan",
+                "record",
+                "search",
+            ],
+        ),
+        ("calibration", &["cell", "estimate", "record"]),
+        ("campaign", &["exec", "record"]),
+        ("plot", &["exec", "campaign", "record"]),
+    ];
+    let mut violations = Vec::new();
+    for (module, names) in &graph {
+        let Some((_, may)) = allowed.iter().find(|(m, _)| m == module) else {
+            violations.push(format!("src/{module}: a module without a rule here"));
+            continue;
+        };
+        for name in names {
+            if graph.contains_key(name) && !may.contains(&name.as_str()) {
+                violations.push(format!("{module} names {name}"));
+            }
+        }
+    }
+    // No cycle: a depth-first search finds no module on its own path.
+    fn visit<'a>(
+        node: &'a str,
+        graph: &'a std::collections::BTreeMap<String, std::collections::BTreeSet<String>>,
+        path: &mut Vec<&'a str>,
+        done: &mut std::collections::BTreeSet<&'a str>,
+        cycles: &mut Vec<String>,
+    ) {
+        if let Some(at) = path.iter().position(|n| *n == node) {
+            cycles.push(format!("cycle: {} -> {node}", path[at..].join(" -> ")));
+            return;
+        }
+        if !done.insert(node) {
+            return;
+        }
+        path.push(node);
+        for next in graph.get(node).into_iter().flatten() {
+            if graph.contains_key(next) {
+                visit(next, graph, path, done, cycles);
+            }
+        }
+        path.pop();
+    }
+    // The graph is read, not empty: the executor runs the plans.
+    assert!(graph["exec"].contains("plan"), "{graph:?}");
+    let mut done = std::collections::BTreeSet::new();
+    for node in graph.keys() {
+        visit(node, &graph, &mut Vec::new(), &mut done, &mut violations);
+    }
+    assert!(violations.is_empty(), "{}", violations.join("\n"));
+}
+
+#[test]
+fn grouped_imports_are_read_name_by_name() {
+    let names = named_modules(
+        "use crate::{belief::PoseGaussian, cell::{Cell, CellError}, exec};\nuse super::syntax::Span;",
+        true,
+    );
+    let names: Vec<&str> = names.iter().map(String::as_str).collect();
+    assert_eq!(names, ["belief", "cell", "exec", "syntax"]);
+    assert!(named_modules("use super::store::Frame;", false).is_empty());
 }
 
 #[test]

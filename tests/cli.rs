@@ -232,3 +232,39 @@ fn a_closed_pipe_ends_the_output_without_a_panic() {
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(!stderr.contains("panicked"), "{stderr}");
 }
+
+#[test]
+fn ctrl_c_cancels_a_run_exits_130_and_writes_the_partial_trace() {
+    let dir = std::env::temp_dir().join(format!("sigmatask-cancel-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("a folder");
+    let json = dir.join("trace.json");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_sigmatask"))
+        .args(["run", "tasks/single_pin.task", "--seed", "3", "--json"])
+        .arg(&json)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("starts");
+    std::thread::sleep(std::time::Duration::from_millis(700));
+    let signalled = std::time::Instant::now();
+    let kill = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .expect("kill runs");
+    assert!(kill.success());
+    let status = child.wait().expect("ends");
+    let after = signalled.elapsed().as_secs_f64();
+    assert_eq!(status.code(), Some(130), "{status:?}");
+    assert!(after < 1.0, "ended {after:.2} s after SIGINT");
+    let trace: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).expect("the partial trace"))
+            .expect("JSON");
+    assert_eq!(trace["outcome"], "cancelled");
+    let steps = trace["steps"].as_array().expect("steps");
+    assert_eq!(
+        steps.last().expect("a step")["outcome"]["kind"],
+        "cancelled"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -66,6 +66,23 @@ fn locate_beliefs_are_exactly_the_hand_computed_ones() {
     assert!((obj2.cov_trans_part_frame[1][1] - (1e-6 + 4e-8 + 1e-6)).abs() < 1e-15);
 }
 
+/// `docs/trace.schema.json` is generated from the trace's types: this test
+/// fails when the two differ. `SIGMATASK_BLESS=1 cargo test --test exec`
+/// (or `sigmatask schema > docs/trace.schema.json`) writes it anew.
+#[test]
+fn the_schema_in_docs_is_the_one_the_types_generate() {
+    let generated = sigmatask::exec::Trace::json_schema();
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/trace.schema.json");
+    if std::env::var_os("SIGMATASK_BLESS").is_some() {
+        std::fs::write(&path, &generated).expect("writes the schema");
+    }
+    let written = std::fs::read_to_string(&path).expect("docs/trace.schema.json");
+    assert!(
+        written == generated,
+        "docs/trace.schema.json differs from the trace's types: run `SIGMATASK_BLESS=1 cargo test --test exec`"
+    );
+}
+
 #[test]
 fn the_trace_validates_against_its_schema() {
     let (compiled, _) = bench_task();
@@ -103,16 +120,17 @@ fn a_fault_at_locate_stops_the_run_with_the_partial_trace_and_no_further_calls()
         assert_eq!(trace.steps.len(), nth, "the trace stops at the faulty step");
         assert!(matches!(
             &trace.steps[nth - 1].outcome,
-            StepOutcome::CellFault { error } if error.contains("camera unplugged")
+            StepOutcome::CellFault { error: CellError::Device { message } } if message == "camera unplugged"
         ));
         // The successful earlier step kept its belief.
         if nth == 2 {
             assert!(trace.steps[1].parts.contains_key("obj1"));
             assert!(!trace.steps[1].parts.contains_key("obj2"));
         }
-        // The faulty call is the last one the cell saw.
+        // The faulty call is the last one the cell saw (after `prepare`).
         let records = cell.records();
-        assert_eq!(records.len(), nth, "no call after the fault");
+        assert_eq!(records[0].call, CallKind::Prepare);
+        assert_eq!(records.len(), nth + 1, "no call after the fault");
         assert!(
             records
                 .last()

@@ -3,7 +3,9 @@
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use sigmatask::cell::description::PlacementDescription;
-use sigmatask::cell::{Cell, CellDescription, FeatureGeometry, GripOutcome, PartGeometry};
+use sigmatask::cell::{
+    CancelToken, Cell, CellDescription, FeatureGeometry, GripOutcome, PartGeometry,
+};
 use sigmatask::estimate::grasp::{SqueezeKind, SqueezeModel, planar_state};
 
 #[path = "common/runs.rs"]
@@ -41,8 +43,10 @@ fn squeeze_in_sim(yaw: f64, dx: f64, dy: f64) -> (Vector3<f64>, Vector3<f64>, f6
         .truth()
         .and_then(|t| t.part_in_base("b"))
         .expect("truth");
-    cell.move_to(&down_at(0.5, 0.0, 0.2), 0.1).expect("moves");
-    cell.move_to(&grasp, 0.05).expect("moves");
+    cell.move_to(&down_at(0.5, 0.0, 0.2), 0.1, &CancelToken::new())
+        .expect("moves");
+    cell.move_to(&grasp, 0.05, &CancelToken::new())
+        .expect("moves");
     let grip = cell.close_gripper(0.03, 30.0).expect("no fault");
     let width = match grip {
         GripOutcome::Holding { width } | GripOutcome::Empty { width } => width,

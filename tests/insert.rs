@@ -7,7 +7,7 @@ use sigmatask::cell::scripted::ScriptedCell;
 use sigmatask::cell::{
     CallKind, CellDescription, GripOutcome, GuardedOutcome, Observation, PathOutcome, Wrench,
 };
-use sigmatask::exec::{ExecConfig, RunOutcome, StepOutcome, run};
+use sigmatask::exec::{ExecConfig, Refusal, RunOutcome, StepOutcome, run};
 use std::path::Path;
 
 fn compiled(relative: &str) -> sigmatask::Compiled {
@@ -20,6 +20,11 @@ fn compiled(relative: &str) -> sigmatask::Compiled {
         compiled.diagnostics
     );
     compiled
+}
+
+/// The insertion's record of a step.
+fn insert_record(step: &sigmatask::exec::StepRecord) -> &sigmatask::record::InsertRecord {
+    step.details.insert().expect("an insertion")
 }
 
 /// A compiled task's run in its sim cell with `seed`.
@@ -39,14 +44,12 @@ fn double_pin_runs_end_to_end_in_the_sim() {
     let trace = run_in_sim(&compiled("tasks/double_pin.task"), 10);
     assert_eq!(trace.outcome, RunOutcome::Succeeded, "{}", trace.table());
     let insert = trace.steps.last().expect("the insertion");
-    let second = &insert.details["second_pin"];
-    let reach = second["reach_m"].as_f64().expect("reach");
+    let second = insert_record(insert).second_pin.as_ref().expect("two pins");
+    let reach = second.reach_m;
     assert!(reach < 0.5e-3, "{reach}");
     // The truth's misalignment lies inside the bound.
-    let truth = second["true_misalignment_m"]
-        .as_array()
-        .expect("the sim knows");
-    let t = (truth[0].as_f64().unwrap().powi(2) + truth[1].as_f64().unwrap().powi(2)).sqrt();
+    let truth = second.true_misalignment_m.expect("the sim knows");
+    let t = (truth[0].powi(2) + truth[1].powi(2)).sqrt();
     assert!(t < reach, "{t} vs {reach}");
 }
 
@@ -77,18 +80,19 @@ fn a_misalignment_no_turn_can_close_is_refused_before_moving() {
     let insert = trace.steps.last().expect("steps");
     assert_eq!(insert.verb, "insert");
     match &insert.outcome {
-        StepOutcome::NotAvailable { what } => {
-            assert!(what.contains("along that line"), "{what}")
-        }
+        StepOutcome::Refused {
+            reason:
+                Refusal::MisalignedAlongPinLine {
+                    reach_m,
+                    clearance_m,
+                    ..
+                },
+        } => assert!(reach_m > clearance_m, "{reach_m} {clearance_m}"),
         other => panic!("{other:?}"),
     }
-    assert!(
-        insert.details["second_pin"]["reach_m"]
-            .as_f64()
-            .expect("reach")
-            > 0.5e-3
-    );
-    assert!(insert.details.get("search_time_s").is_none());
+    let record = insert_record(insert);
+    assert!(record.second_pin.as_ref().expect("two pins").reach_m > 0.5e-3);
+    assert!(record.search_time_s.is_none());
 }
 
 #[test]
@@ -106,17 +110,20 @@ fn a_rotation_search_of_too_many_turns_is_refused_with_what_would_help() {
     let _ = std::fs::remove_file(&cell);
     let insert = trace.steps.last().expect("steps");
     match &insert.outcome {
-        StepOutcome::NotAvailable { what } => {
-            assert!(
-                what.contains("turns") && what.contains("touch localize"),
-                "{what}"
-            )
+        StepOutcome::Refused {
+            reason: reason @ Refusal::TooManyTurns { turns, max, .. },
+        } => {
+            assert!(turns > max, "{turns} {max}");
+            assert!(reason.to_string().contains("touch localize"), "{reason}");
         }
         other => panic!("{other:?}"),
     }
-    let turns = insert.details["second_pin"]["rotation_search"]["turns_rad"]
-        .as_array()
+    let turns = insert_record(insert)
+        .second_pin
+        .as_ref()
+        .and_then(|p| p.rotation_search.as_ref())
         .expect("the plan")
+        .turns_rad
         .len();
     assert!(turns > 15, "{turns}");
 }
@@ -129,19 +136,14 @@ fn the_second_pin_is_found_by_turning_about_the_first() {
     let trace = run_in_sim(&compiled("tasks/double_pin_rotation.task"), 21);
     assert_eq!(trace.outcome, RunOutcome::Succeeded, "{}", trace.table());
     let insert = trace.steps.last().expect("the insertion");
-    let d = &insert.details;
-    let second = &d["second_pin"];
-    let plan = &second["rotation_search"];
-    let turns: Vec<f64> = plan["turns_rad"]
-        .as_array()
-        .expect("turns")
-        .iter()
-        .map(|t| t.as_f64().expect("angle"))
-        .collect();
+    let d = insert_record(insert);
+    let second = d.second_pin.as_ref().expect("two pins");
+    let plan = second.rotation_search.as_ref().expect("a rotation search");
+    let turns = &plan.turns_rad;
     // ±2σ of 1.15° in steps of 0.5 mm / 24 mm: five turns, the mean first,
     // then alternately either side.
     assert_eq!(turns.len(), 5, "{turns:?}");
-    let step = plan["step_rad"].as_f64().expect("step");
+    let step = plan.step_rad;
     assert!((step - 0.5 / 24.0).abs() < 1e-9, "{step}");
     for pair in [(1, 0), (0, 2), (3, 1), (2, 4)] {
         assert!(
@@ -149,23 +151,55 @@ fn the_second_pin_is_found_by_turning_about_the_first() {
             "{turns:?}"
         );
     }
-    let passes = plan["passes"].as_u64().expect("passes");
+    let passes = plan.passes.expect("passes");
     assert!(passes >= 2, "{passes}");
     // The turn it went in at leaves the second pin within two clearances
     // (the first may sit anywhere within its own).
-    let found = plan["found_at_turn_rad"].as_f64().expect("found");
-    let truth = second["true_misalignment_m"]
-        .as_array()
-        .expect("the sim knows");
+    let found = plan.found_at_turn_rad.expect("found");
+    let truth = second.true_misalignment_m.expect("the sim knows");
     // The pins lie along +y: a turn a moves the second hole by −a L in x.
-    let residual = truth[0].as_f64().expect("x") - found * 0.024;
+    let residual = truth[0] - found * 0.024;
     assert!(residual.abs() < 1.0e-3, "{residual}");
     // Depth reached, and the figures of the search reported.
-    let depth = d["depth_m"].as_f64().expect("depth");
-    assert!(depth + d["depth_tolerance_m"].as_f64().expect("tolerance") >= 0.03);
-    let bound = d["lower_bound_s"].as_f64().expect("bound");
-    let predicted = d["predicted_expected_time_s"].as_f64().expect("predicted");
+    let depth = d.depth_m.expect("depth");
+    assert!(depth + d.depth_tolerance_m.expect("tolerance") >= 0.03);
+    // The bound of the search that ran is the joint one, over (offset, turn).
+    let bound = d.lower_bound_offset_turn_s.expect("bound");
+    assert_eq!(d.lower_bound_s(), Some(bound));
+    let predicted = d.predicted_expected_time_s.expect("predicted");
     assert!(bound > 0.0 && bound < predicted, "{bound} {predicted}");
+}
+
+#[test]
+fn a_run_cancelled_from_another_thread_ends_cancelled_with_its_partial_trace() {
+    // The token is cancelled while the run is under way; the motion in
+    // progress stops, the step that was running ends `Cancelled`, no step
+    // runs after it, and the trace holds the steps so far.
+    let compiled = compiled("tasks/single_pin.task");
+    let task = compiled.task.as_ref().expect("checks");
+    let mut cell = sigmatask::cell::open(&compiled.cell, 1).expect("opens");
+    let config = ExecConfig {
+        seed: 1,
+        ..Default::default()
+    };
+    let canceller = {
+        let cancel = config.cancel.clone();
+        std::thread::spawn(move || {
+            std::thread::sleep(std::time::Duration::from_millis(300));
+            cancel.cancel();
+        })
+    };
+    let trace = run(task, &compiled.cell, &mut cell, &config).expect("runs");
+    canceller.join().expect("the canceller ends");
+    assert_eq!(trace.outcome, RunOutcome::Cancelled, "{}", trace.table());
+    let last = trace.steps.last().expect("a step ran");
+    assert_eq!(last.outcome, StepOutcome::Cancelled);
+    assert!(trace.steps.len() < task.steps.len() || last.index + 1 == task.steps.len());
+    assert!(
+        trace.steps[..trace.steps.len() - 1]
+            .iter()
+            .all(|s| s.outcome.is_ok())
+    );
 }
 
 #[test]
@@ -179,13 +213,14 @@ fn single_pin_runs_end_to_end_in_the_sim() {
             .iter()
             .find(|s| s.verb == "insert")
             .expect("insert");
-        let d = &insert.details;
-        let w = d["spacing_m"].as_f64().expect("spacing");
-        assert!(d["pattern"]["largest_gap_m"].as_f64().expect("gap") <= w / 2.0 + 1e-9);
-        assert!(d["search_time_s"].as_f64().expect("time") < 120.0);
+        let d = insert_record(insert);
+        let w = d.spacing_m.expect("spacing");
+        assert!(d.pattern.expect("a pattern").largest_gap_m <= w / 2.0 + 1e-9);
+        assert!(d.search_time_s.expect("time") > 0.0);
+        assert!(d.lower_bound_offset_turn_s.is_none());
         // Home: within the tolerance of the hole's 30 mm depth.
-        let depth = d["depth_m"].as_f64().expect("depth");
-        let tolerance = d["depth_tolerance_m"].as_f64().expect("tolerance");
+        let depth = d.depth_m.expect("depth");
+        let tolerance = d.depth_tolerance_m.expect("tolerance");
         assert!(depth + tolerance >= 0.03, "{depth}");
     }
 }

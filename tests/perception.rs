@@ -9,8 +9,10 @@ fn calibrated_and_located_beliefs_are_honest() {
     let runs: Vec<(f64, f64)> = runs::traces("tests/data/exec/calibrate.task", None, 200)
         .iter()
         .map(|trace| {
-            let calibration = trace.steps[0].details["nees"]
-                .as_f64()
+            let calibration = trace.steps[0]
+                .details
+                .calibrate()
+                .and_then(|c| c.nees)
                 .expect("the sim knows the camera");
             let located = trace.steps[1].parts["obj1"]
                 .nees

@@ -3,8 +3,8 @@
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use sigmatask::cell::description::PlacementDescription;
 use sigmatask::cell::{
-    Cell, CellDescription, FeatureGeometry, GripOutcome, GuardedMove, GuardedOutcome, Observation,
-    PartGeometry, StopCondition,
+    CancelToken, Cell, CellDescription, FeatureGeometry, GripOutcome, GuardedMove, GuardedOutcome,
+    Observation, PartGeometry, StopCondition,
 };
 
 fn block(name: &str, fixed: bool) -> PartGeometry {
@@ -34,14 +34,18 @@ fn a_guarded_move_stops_within_a_fifth_of_a_millimetre_of_first_contact() {
     let mut cell = cell_with(Vec::new(), 1);
     cell.prepare(&[]).expect("prepares");
     // Pads 10 mm below the TCP: they touch the table when the TCP is at 10 mm.
-    cell.move_to(&down_at(0.3, 0.2, 0.03), 0.1).expect("moves");
+    cell.move_to(&down_at(0.3, 0.2, 0.03), 0.1, &CancelToken::new())
+        .expect("moves");
     let outcome = cell
-        .guarded_move(&GuardedMove {
-            direction: -Vector3::z_axis(),
-            travel: 0.05,
-            speed: 0.005,
-            stop: StopCondition::ForceAbove { newtons: 0.4 },
-        })
+        .guarded_move(
+            &GuardedMove {
+                direction: -Vector3::z_axis(),
+                travel: 0.05,
+                speed: 0.005,
+                stop: StopCondition::ForceAbove { newtons: 0.4 },
+            },
+            &CancelToken::new(),
+        )
         .expect("no fault");
     let GuardedOutcome::Contact {
         base_from_tool,
@@ -60,14 +64,18 @@ fn a_guarded_move_stops_within_a_fifth_of_a_millimetre_of_first_contact() {
 fn a_guarded_move_into_free_space_reports_no_contact() {
     let mut cell = cell_with(Vec::new(), 2);
     cell.prepare(&[]).expect("prepares");
-    cell.move_to(&down_at(0.3, 0.2, 0.2), 0.1).expect("moves");
+    cell.move_to(&down_at(0.3, 0.2, 0.2), 0.1, &CancelToken::new())
+        .expect("moves");
     let outcome = cell
-        .guarded_move(&GuardedMove {
-            direction: -Vector3::z_axis(),
-            travel: 0.02,
-            speed: 0.01,
-            stop: StopCondition::ForceAbove { newtons: 0.4 },
-        })
+        .guarded_move(
+            &GuardedMove {
+                direction: -Vector3::z_axis(),
+                travel: 0.02,
+                speed: 0.01,
+                stop: StopCondition::ForceAbove { newtons: 0.4 },
+            },
+            &CancelToken::new(),
+        )
         .expect("no fault");
     assert!(
         matches!(outcome, GuardedOutcome::NoContact { .. }),
@@ -87,8 +95,10 @@ fn closing_on_a_turned_box_aligns_it_and_reads_its_width() {
     let mut cell = cell_with(vec![placement], 3);
     cell.prepare(&[block("b", false)]).expect("prepares");
     // Above the box first, then straight down around it.
-    cell.move_to(&down_at(0.5, 0.0, 0.2), 0.1).expect("moves");
-    cell.move_to(&down_at(0.5, 0.0, 0.03), 0.05).expect("moves");
+    cell.move_to(&down_at(0.5, 0.0, 0.2), 0.1, &CancelToken::new())
+        .expect("moves");
+    cell.move_to(&down_at(0.5, 0.0, 0.03), 0.05, &CancelToken::new())
+        .expect("moves");
     let grip = cell.close_gripper(0.03, 30.0).expect("no fault");
     let GripOutcome::Holding { width } = grip else {
         panic!("the box is between the pads: {grip:?}");
@@ -288,4 +298,40 @@ fn a_point_cloud_lies_on_the_seen_faces_within_its_depth_noise() {
         worst * 1e3
     );
     assert!(worst > 2.0 * rms, "miscalibrated rms {worst} vs {rms}");
+}
+
+#[test]
+fn a_token_cancelled_from_another_thread_stops_a_compliant_path() {
+    // Pressed onto the pin 1.5 mm off, a spiral whose end is a minute of
+    // cell time away; another thread cancels after 200 ms of wall time.
+    let (mut cell, pin) = search::pressed_on_the_pin(1.5e-3, 11);
+    let far = search::spiral([pin[0] + 0.02, pin[1] + 0.02], 0.5e-3, 6e-3);
+    let path = sigmatask::cell::CompliantPath {
+        waypoints_in_base: far,
+        speed: 0.002,
+        press_force: 5.0,
+        press_axis: -Vector3::z_axis(),
+    };
+    let stop = StopCondition::Timeout { seconds: 600.0 };
+    let cancel = CancelToken::new();
+    let canceller = {
+        let cancel = cancel.clone();
+        std::thread::spawn(move || {
+            std::thread::sleep(std::time::Duration::from_millis(200));
+            cancel.cancel();
+        })
+    };
+    let (wall, cell_start) = (std::time::Instant::now(), cell.now());
+    let outcome = cell.follow_compliant(&path, &stop, &cancel);
+    let (wall, cell_time) = (wall.elapsed().as_secs_f64(), cell.now() - cell_start);
+    canceller.join().expect("the canceller ends");
+    assert_eq!(outcome, Err(sigmatask::cell::CellError::Cancelled));
+    // It stopped soon after the cancel, not at the path's end, and the
+    // cell still answers: a cancelled motion is no fault of the cell.
+    assert!(wall < 5.0, "{wall} s of wall time");
+    assert!(cell_time < 60.0, "{cell_time} s of cell time");
+    assert!(cell.tool_pose().is_ok());
+    // A motion given a cancelled token does not start.
+    let moved = cell.move_to(&down_at(0.5, 0.0, 0.3), 0.1, &cancel);
+    assert_eq!(moved, Err(sigmatask::cell::CellError::Cancelled));
 }

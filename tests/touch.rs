@@ -279,13 +279,15 @@ fn touch_localize_in_the_sim_is_accurate_and_honest() {
     let traces = runs::traces("tests/data/exec/touch.task", None, 200);
     let series = traces
         .iter()
-        .filter(|t| t.steps[1].details["series_mode"].as_bool() == Some(true))
+        .filter(|t| t.steps[1].details.touch().and_then(|d| d.series_mode) == Some(true))
         .count();
     let rivals = traces
         .iter()
         .filter(|t| {
-            t.steps[1].details["rival_nats"]
-                .as_f64()
+            t.steps[1]
+                .details
+                .touch()
+                .and_then(|d| d.rival_nats)
                 .is_some_and(|g| g < 3.0)
         })
         .count();
@@ -301,11 +303,11 @@ fn touch_localize_in_the_sim_is_accurate_and_honest() {
             trace.seed,
             step.outcome
         );
-        let d = &step.details;
+        let d = step.details.touch().expect("a touch");
         runs.push(Run {
-            translation_error: d["true_error_m"].as_f64().expect("truth"),
-            rotation_error: d["true_error_rad"].as_f64().expect("truth"),
-            nees: d["true_nees"].as_f64().expect("truth"),
+            translation_error: d.true_error_m.expect("truth"),
+            rotation_error: d.true_error_rad.expect("truth"),
+            nees: d.true_nees.expect("truth"),
             outliers: 0,
             contradictory: false,
         });

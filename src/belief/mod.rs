@@ -14,12 +14,14 @@
 //! - [`Particles`] (SE(3)) and [`PlanarParticles`] (SE(2) at a fixed
 //!   height and tilt): normalised log-weights, ESS, systematic resampling,
 //!   roughening.
+//! - [`moments`]: the mean and covariance of samples.
 //! - Conversions: [`PoseGaussian::sample`], [`Particles::fit`] (Karcher
 //!   mean, covariance, multimodality by EM + BIC).
 
 mod correlated;
 pub mod covariance;
 mod fit;
+pub mod moments;
 mod particles;
 mod planar;
 mod pose;

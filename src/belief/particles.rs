@@ -2,8 +2,8 @@
 //! effective sample size, systematic resampling and roughening.
 
 use super::BeliefError;
-use super::so3::{exp, log};
-use nalgebra::{Isometry3, Translation3, Vector3};
+use super::so3::log;
+use nalgebra::{Isometry3, Vector3};
 use rand::{Rng, RngExt};
 use rand_distr::StandardNormal;
 use serde::Serialize;
@@ -216,8 +216,8 @@ impl LogWeights {
 /// normalised log-weights.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Particles {
-    poses: Vec<Isometry3<f64>>,
-    weights: LogWeights,
+    pub(super) poses: Vec<Isometry3<f64>>,
+    pub(super) weights: LogWeights,
 }
 
 impl Particles {
@@ -313,48 +313,6 @@ impl Particles {
         let indices = self.weights.systematic_indices(n, rng);
         self.poses = indices.iter().map(|&i| self.poses[i]).collect();
         self.weights = LogWeights::uniform(n);
-    }
-
-    /// Roughening against depletion (Gordon, Salmond & Smith): each pose is
-    /// moved by a world-side perturbation whose σ per coordinate is `k` ×
-    /// the weighted spread of that coordinate × N^(−1/6). `k` ≈ 0.2.
-    ///
-    /// ```
-    /// use nalgebra::{Isometry3, Matrix3};
-    /// use rand::SeedableRng;
-    /// use sigmatask::belief::PoseGaussian;
-    /// let belief = PoseGaussian::new(Isometry3::identity(), Matrix3::identity() * 1e-4, Matrix3::identity() * 1e-6).unwrap();
-    /// let mut rng = rand::rngs::StdRng::seed_from_u64(2);
-    /// let mut p = belief.sample(1000, &mut rng);
-    /// let before = p.poses()[0];
-    /// p.roughen(0.2, &mut rng);
-    /// assert_ne!(p.poses()[0], before);
-    /// ```
-    pub fn roughen<R: Rng + ?Sized>(&mut self, k: f64, rng: &mut R) {
-        if self.is_empty() {
-            return;
-        }
-        let mean = super::fit::karcher_mean(self);
-        let w = self.weights.normalized();
-        let (mut var_r, mut var_t) = (Vector3::zeros(), Vector3::zeros());
-        for (pose, wi) in self.poses.iter().zip(&w) {
-            let (r, t) = tangent(&mean, pose);
-            var_r += r.component_mul(&r) * *wi;
-            var_t += t.component_mul(&t) * *wi;
-        }
-        let scale = k * (self.len() as f64).powf(-1.0 / 6.0);
-        let (sigma_r, sigma_t) = (
-            var_r.map(|v| v.sqrt() * scale),
-            var_t.map(|v| v.sqrt() * scale),
-        );
-        for pose in &mut self.poses {
-            let dr = sigma_r.component_mul(&normal_vector(rng));
-            let dt = sigma_t.component_mul(&normal_vector(rng));
-            *pose = Isometry3::from_parts(
-                Translation3::from(pose.translation.vector + dt),
-                exp(&dr) * pose.rotation,
-            );
-        }
     }
 }
 

@@ -15,14 +15,17 @@
 //! Shipped implementations: [`scripted::ScriptedCell`] (replays given
 //! measurements, for tests) and the decorators [`recorder::Recorder`] (every
 //! call and its result, time-stamped, to JSON) and
-//! [`faults::FaultInjector`] (fail the Nth call of a kind).
+//! [`faults::FaultInjector`] (fail the Nth call of a kind), both on the
+//! one forwarding mechanism of [`intercept`].
 
 pub mod description;
 pub mod faults;
+pub mod intercept;
 pub mod recorder;
 pub mod scripted;
 pub mod sim;
 
+pub use crate::model::{FeatureGeometry, FeatureShape, Intrinsics, PartGeometry, Station};
 pub use description::{CellDescription, CellKind, DescriptionError};
 
 /// Why a cell could not be opened from its description.
@@ -61,44 +64,6 @@ use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-/// Pin or hole, for a cell that builds or renders parts.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum FeatureShape {
-    /// A cylinder standing out of the part along its +z or −z.
-    Pin,
-    /// A cylindrical hole into the part.
-    Hole,
-}
-
-/// A pin or hole of a part, in the part's frame.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct FeatureGeometry {
-    /// The feature's name.
-    pub name: String,
-    /// Pin or hole.
-    pub shape: FeatureShape,
-    /// The centre of its base on the part's face (m, part frame).
-    pub position: Vector3<f64>,
-    /// Radius (m).
-    pub radius: f64,
-    /// Length of a pin or depth of a hole (m).
-    pub length: f64,
-}
-
-/// The known geometry of a part: a box centred on its frame, z up.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct PartGeometry {
-    /// The part's name.
-    pub name: String,
-    /// Full side lengths along x, y, z (m).
-    pub size: Vector3<f64>,
-    /// Clamped to the table.
-    pub fixed: bool,
-    /// Pins and holes.
-    pub features: Vec<FeatureGeometry>,
-}
-
 /// What a camera reports about a part.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum Observation {
@@ -123,29 +88,6 @@ pub enum Observation {
         /// σ of the depth noise along the viewing ray (m) at 1 m.
         depth_sigma: f64,
     },
-}
-
-/// A pinhole camera's intrinsic calibration and its uncertainty (σ of each
-/// parameter, pixels).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Intrinsics {
-    /// Focal lengths fx, fy (px).
-    pub focal: [f64; 2],
-    /// Principal point cx, cy (px).
-    pub principal: [f64; 2],
-    /// σ of fx, fy (px).
-    pub focal_sigma: [f64; 2],
-    /// σ of cx, cy (px).
-    pub principal_sigma: [f64; 2],
-}
-
-/// One robot/pattern pose pair for hand-eye calibration.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Station {
-    /// The gripper in the base, as the robot reports it.
-    pub base_from_gripper: Isometry3<f64>,
-    /// The calibration pattern (held by the gripper) in the camera frame.
-    pub camera_from_pattern: Isometry3<f64>,
 }
 
 /// Force and torque at the wrist, in the tool frame.
@@ -287,11 +229,6 @@ pub enum PathOutcome {
         /// Where the tool ended.
         base_from_tool: Isometry3<f64>,
     },
-    /// The cancel token was set; the tool holds where it was.
-    Cancelled {
-        /// Where the tool stopped.
-        base_from_tool: Isometry3<f64>,
-    },
 }
 
 /// What closing the gripper did.
@@ -309,9 +246,18 @@ pub enum GripOutcome {
     },
 }
 
-/// Cancels a running motion from another thread.
+/// Cancels a running motion from another thread: every motion of the
+/// [`Cell`] trait receives one, and a cell stops the motion (and answers
+/// [`CellError::Cancelled`]) once it is set. Clones share one flag.
 #[derive(Debug, Clone, Default)]
 pub struct CancelToken(Arc<AtomicBool>);
+
+/// Two tokens are equal when they share one flag.
+impl PartialEq for CancelToken {
+    fn eq(&self, other: &Self) -> bool {
+        Arc::ptr_eq(&self.0, &other.0)
+    }
+}
 
 impl CancelToken {
     /// A token not yet cancelled.
@@ -331,10 +277,18 @@ impl CancelToken {
 }
 
 /// What went wrong with a cell: faults, not outcomes. Carries the measured
-/// numbers.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, thiserror::Error)]
+/// numbers. [`Cancelled`](CellError::Cancelled) is the one that is not a
+/// fault: the call stopped because its [`CancelToken`] was set.
+#[derive(
+    Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema, thiserror::Error,
+)]
+#[serde(tag = "kind", rename_all = "snake_case")]
 #[non_exhaustive]
 pub enum CellError {
+    /// The call was cancelled through its token before it completed; the
+    /// tool holds where it stopped.
+    #[error("cancelled")]
+    Cancelled,
     /// A motion or call exceeded its time limit.
     #[error("timed out after {after} s (limit {limit} s)")]
     Timeout {
@@ -383,7 +337,10 @@ pub enum CellError {
 /// count calls by kind.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
+#[non_exhaustive]
 pub enum CallKind {
+    /// [`Cell::prepare`]
+    Prepare,
     /// [`Cell::observe`]
     Observe,
     /// [`Cell::calibration_stations`]
@@ -394,8 +351,6 @@ pub enum CallKind {
     GuardedMove,
     /// [`Cell::follow_compliant`]
     FollowCompliant,
-    /// [`Cell::wrench`]
-    Wrench,
     /// [`Cell::tool_pose`]
     ToolPose,
     /// [`Cell::open_gripper`]
@@ -421,6 +376,13 @@ pub trait GroundTruth {
 
 /// The hardware abstraction. Methods speak measurements and poses; see the
 /// module documentation for the conventions.
+///
+/// Only [`name`](Cell::name), [`now`](Cell::now) and
+/// [`observe`](Cell::observe) must be implemented: every other method has a
+/// default body that answers [`CellError::NotSupported`] (or, for
+/// [`prepare`](Cell::prepare), does nothing), so a camera-only cell writes
+/// what it has. Every motion receives a [`CancelToken`] and stops, answering
+/// [`CellError::Cancelled`], once it is set.
 pub trait Cell {
     /// A short name for traces (`"sim"`, `"scripted"`, a robot's name).
     fn name(&self) -> &str;
@@ -430,8 +392,10 @@ pub trait Cell {
 
     /// Makes the cell ready for a task with these parts (a simulator builds
     /// its world and draws the true placements; hardware checks it can see
-    /// and reach them).
-    fn prepare(&mut self, parts: &[PartGeometry]) -> Result<(), CellError>;
+    /// and reach them). Default: nothing to do.
+    fn prepare(&mut self, _parts: &[PartGeometry]) -> Result<(), CellError> {
+        Ok(())
+    }
 
     /// What `camera` sees of `part`; `hint` is where the part is believed
     /// to be (base frame), for a camera that needs a region of interest.
@@ -443,47 +407,161 @@ pub trait Cell {
     ) -> Result<Observation, CellError>;
 
     /// `n` robot/pattern pose pairs for hand-eye calibration of `camera`.
-    fn calibration_stations(&mut self, camera: &str, n: usize) -> Result<Vec<Station>, CellError>;
+    fn calibration_stations(
+        &mut self,
+        _camera: &str,
+        _n: usize,
+    ) -> Result<Vec<Station>, CellError> {
+        Err(not_supported("hand-eye calibration stations"))
+    }
 
     /// Free motion of the tool to a pose.
-    fn move_to(&mut self, base_from_tool: &Isometry3<f64>, speed: f64) -> Result<(), CellError>;
+    fn move_to(
+        &mut self,
+        _base_from_tool: &Isometry3<f64>,
+        _speed: f64,
+        _cancel: &CancelToken,
+    ) -> Result<(), CellError> {
+        Err(not_supported("an arm"))
+    }
 
     /// A straight motion that stops on contact (a contact is `Ok`).
-    fn guarded_move(&mut self, motion: &GuardedMove) -> Result<GuardedOutcome, CellError>;
+    fn guarded_move(
+        &mut self,
+        _motion: &GuardedMove,
+        _cancel: &CancelToken,
+    ) -> Result<GuardedOutcome, CellError> {
+        Err(not_supported("guarded moves"))
+    }
 
-    /// Compliant path following, until a stop condition fires, the path
-    /// ends, or `cancel` is set.
+    /// Compliant path following, until a stop condition fires or the path
+    /// ends.
     fn follow_compliant(
         &mut self,
-        path: &CompliantPath,
-        stop: &StopCondition,
-        cancel: &CancelToken,
-    ) -> Result<PathOutcome, CellError>;
-
-    /// The wrist wrench now, in the tool frame.
-    fn wrench(&mut self) -> Result<Wrench, CellError>;
+        _path: &CompliantPath,
+        _stop: &StopCondition,
+        _cancel: &CancelToken,
+    ) -> Result<PathOutcome, CellError> {
+        Err(not_supported("compliant motion"))
+    }
 
     /// The tool pose the robot reports.
-    fn tool_pose(&mut self) -> Result<Isometry3<f64>, CellError>;
+    fn tool_pose(&mut self) -> Result<Isometry3<f64>, CellError> {
+        Err(not_supported("an arm"))
+    }
 
     /// Opens the fingers to `width` (m).
-    fn open_gripper(&mut self, width: f64) -> Result<(), CellError>;
+    fn open_gripper(&mut self, _width: f64) -> Result<(), CellError> {
+        Err(not_supported("a gripper"))
+    }
 
     /// Closes the fingers at `speed` (m/s) until they hold with `force` (N).
-    fn close_gripper(&mut self, speed: f64, force: f64) -> Result<GripOutcome, CellError>;
+    fn close_gripper(&mut self, _speed: f64, _force: f64) -> Result<GripOutcome, CellError> {
+        Err(not_supported("a gripper"))
+    }
 
     /// Deploys the touch probe (`true`) or stows it. While deployed, the
     /// probe's tip (see the description's `[probe]`) is what a guarded
-    /// move touches with. A cell without a probe says `NotSupported`.
+    /// move touches with.
     fn deploy_probe(&mut self, _deployed: bool) -> Result<(), CellError> {
-        Err(CellError::NotSupported {
-            capability: "a touch probe".to_string(),
-        })
+        Err(not_supported("a touch probe"))
     }
 
     /// The ground truth, where the cell knows it.
     fn truth(&self) -> Option<&dyn GroundTruth> {
         None
+    }
+}
+
+/// The answer of a default method: the cell lacks `capability`.
+fn not_supported(capability: &str) -> CellError {
+    CellError::NotSupported {
+        capability: capability.to_string(),
+    }
+}
+
+/// A call to a cell, with its arguments: what an [`intercept::Intercept`]
+/// sees, serialised by the recorder.
+#[derive(Debug, Clone, Copy, Serialize)]
+#[serde(tag = "op", rename_all = "snake_case")]
+#[non_exhaustive]
+pub enum Call<'a> {
+    /// [`Cell::prepare`]
+    Prepare {
+        /// The task's parts.
+        parts: &'a [PartGeometry],
+    },
+    /// [`Cell::observe`]
+    Observe {
+        /// The camera.
+        camera: &'a str,
+        /// The part.
+        part: &'a PartGeometry,
+        /// Where the part is believed to be.
+        hint: Option<&'a Isometry3<f64>>,
+    },
+    /// [`Cell::calibration_stations`]
+    CalibrationStations {
+        /// The camera.
+        camera: &'a str,
+        /// Stations asked for.
+        n: usize,
+    },
+    /// [`Cell::move_to`]
+    MoveTo {
+        /// The goal.
+        base_from_tool: &'a Isometry3<f64>,
+        /// Speed (m/s).
+        speed: f64,
+    },
+    /// [`Cell::guarded_move`]
+    GuardedMove {
+        /// The motion.
+        motion: &'a GuardedMove,
+    },
+    /// [`Cell::follow_compliant`]
+    FollowCompliant {
+        /// The path.
+        path: &'a CompliantPath,
+        /// When to stop.
+        stop: &'a StopCondition,
+    },
+    /// [`Cell::tool_pose`]
+    ToolPose,
+    /// [`Cell::open_gripper`]
+    OpenGripper {
+        /// Width (m).
+        width: f64,
+    },
+    /// [`Cell::close_gripper`]
+    CloseGripper {
+        /// Speed (m/s).
+        speed: f64,
+        /// Force (N).
+        force: f64,
+    },
+    /// [`Cell::deploy_probe`]
+    DeployProbe {
+        /// Deployed or stowed.
+        deployed: bool,
+    },
+}
+
+impl Call<'_> {
+    /// Which kind of call.
+    pub fn kind(&self) -> CallKind {
+        match self {
+            Call::Prepare { .. } => CallKind::Prepare,
+            Call::Observe { .. } => CallKind::Observe,
+            Call::CalibrationStations { .. } => CallKind::CalibrationStations,
+            Call::MoveTo { .. } => CallKind::MoveTo,
+            Call::GuardedMove { .. } => CallKind::GuardedMove,
+            Call::FollowCompliant { .. } => CallKind::FollowCompliant,
+            Call::ToolPose => CallKind::ToolPose,
+            Call::OpenGripper { .. } => CallKind::OpenGripper,
+            Call::CloseGripper { .. } => CallKind::CloseGripper,
+            Call::DeployProbe { .. } => CallKind::DeployProbe,
+        }
     }
 }
 
@@ -514,12 +592,21 @@ impl<C: Cell + ?Sized> Cell for Box<C> {
         (**self).calibration_stations(camera, n)
     }
 
-    fn move_to(&mut self, base_from_tool: &Isometry3<f64>, speed: f64) -> Result<(), CellError> {
-        (**self).move_to(base_from_tool, speed)
+    fn move_to(
+        &mut self,
+        base_from_tool: &Isometry3<f64>,
+        speed: f64,
+        cancel: &CancelToken,
+    ) -> Result<(), CellError> {
+        (**self).move_to(base_from_tool, speed, cancel)
     }
 
-    fn guarded_move(&mut self, motion: &GuardedMove) -> Result<GuardedOutcome, CellError> {
-        (**self).guarded_move(motion)
+    fn guarded_move(
+        &mut self,
+        motion: &GuardedMove,
+        cancel: &CancelToken,
+    ) -> Result<GuardedOutcome, CellError> {
+        (**self).guarded_move(motion, cancel)
     }
 
     fn follow_compliant(
@@ -529,10 +616,6 @@ impl<C: Cell + ?Sized> Cell for Box<C> {
         cancel: &CancelToken,
     ) -> Result<PathOutcome, CellError> {
         (**self).follow_compliant(path, stop, cancel)
-    }
-
-    fn wrench(&mut self) -> Result<Wrench, CellError> {
-        (**self).wrench()
     }
 
     fn tool_pose(&mut self) -> Result<Isometry3<f64>, CellError> {

@@ -77,9 +77,6 @@ pub struct Script {
     /// Hand-eye stations, one list per `calibration_stations` call.
     #[serde(default)]
     pub stations: Vec<Vec<Station>>,
-    /// Wrench readings.
-    #[serde(default)]
-    pub wrenches: Vec<Wrench>,
     /// The truth, when the script knows it.
     #[serde(default)]
     pub truth: Option<ScriptedTruth>,
@@ -93,7 +90,6 @@ pub struct ScriptedCell {
     guarded: VecDeque<GuardedOutcome>,
     paths: VecDeque<PathOutcome>,
     stations: VecDeque<Vec<Station>>,
-    wrenches: VecDeque<Wrench>,
     truth: Option<Truth>,
     clock: f64,
     tool: Isometry3<f64>,
@@ -167,7 +163,6 @@ impl ScriptedCell {
         cell.guarded = script.guarded.into();
         cell.paths = script.paths.into();
         cell.stations = script.stations.into();
-        cell.wrenches = script.wrenches.into();
         cell.truth = script.truth.map(|t| Truth {
             parts_in_base: t
                 .parts_in_base
@@ -263,10 +258,6 @@ impl Cell for ScriptedCell {
         self.clock
     }
 
-    fn prepare(&mut self, _parts: &[PartGeometry]) -> Result<(), CellError> {
-        Ok(())
-    }
-
     fn observe(
         &mut self,
         _camera: &str,
@@ -290,7 +281,15 @@ impl Cell for ScriptedCell {
             .ok_or_else(|| exhausted("calibration stations"))
     }
 
-    fn move_to(&mut self, base_from_tool: &Isometry3<f64>, speed: f64) -> Result<(), CellError> {
+    fn move_to(
+        &mut self,
+        base_from_tool: &Isometry3<f64>,
+        speed: f64,
+        cancel: &CancelToken,
+    ) -> Result<(), CellError> {
+        if cancel.is_cancelled() {
+            return Err(CellError::Cancelled);
+        }
         let distance = (base_from_tool.translation.vector - self.tool.translation.vector).norm();
         if speed > 0.0 {
             self.clock += distance / speed;
@@ -299,7 +298,14 @@ impl Cell for ScriptedCell {
         Ok(())
     }
 
-    fn guarded_move(&mut self, motion: &GuardedMove) -> Result<GuardedOutcome, CellError> {
+    fn guarded_move(
+        &mut self,
+        motion: &GuardedMove,
+        cancel: &CancelToken,
+    ) -> Result<GuardedOutcome, CellError> {
+        if cancel.is_cancelled() {
+            return Err(CellError::Cancelled);
+        }
         let outcome = self
             .guarded
             .pop_front()
@@ -326,9 +332,7 @@ impl Cell for ScriptedCell {
         cancel: &CancelToken,
     ) -> Result<PathOutcome, CellError> {
         if cancel.is_cancelled() {
-            return Ok(PathOutcome::Cancelled {
-                base_from_tool: self.tool,
-            });
+            return Err(CellError::Cancelled);
         }
         let outcome = self
             .paths
@@ -336,14 +340,9 @@ impl Cell for ScriptedCell {
             .ok_or_else(|| exhausted("compliant paths"))?;
         self.clock += durations::PATH;
         let (PathOutcome::Stopped { base_from_tool, .. }
-        | PathOutcome::Completed { base_from_tool }
-        | PathOutcome::Cancelled { base_from_tool }) = &outcome;
+        | PathOutcome::Completed { base_from_tool }) = &outcome;
         self.tool = *base_from_tool;
         Ok(outcome)
-    }
-
-    fn wrench(&mut self) -> Result<Wrench, CellError> {
-        Ok(self.wrenches.pop_front().unwrap_or_else(Wrench::zero))
     }
 
     fn tool_pose(&mut self) -> Result<Isometry3<f64>, CellError> {

@@ -987,7 +987,7 @@ impl Checker<'_> {
                 target: tf,
             }],
             search,
-            rotate_bound_sigma: None,
+            rotate_bound_sigma: defaults::ROTATE_BOUND_SIGMA,
         }))
     }
 
@@ -1085,11 +1085,7 @@ impl Checker<'_> {
             );
             return None;
         };
-        let rotate_bound_sigma = if pins > 1 {
-            Some(rotate_bound.unwrap_or(defaults::ROTATE_BOUND_SIGMA))
-        } else {
-            None
-        };
+        let rotate_bound_sigma = rotate_bound.unwrap_or(defaults::ROTATE_BOUND_SIGMA);
         Some(StepKind::Insert(Insert {
             moving: moving_id,
             target: target_id,

@@ -154,8 +154,10 @@ pub struct Insert {
     /// The search.
     pub search: SearchOptions,
     /// For several pins: search the rotation about the first pin's axis
-    /// within ±`rotate_bound_sigma` σ of the rotation belief.
-    pub rotate_bound_sigma: Option<f64>,
+    /// within ±`rotate_bound_sigma` σ of the rotation belief (`rotate-bound`,
+    /// default [`defaults::ROTATE_BOUND_SIGMA`](super::defaults::ROTATE_BOUND_SIGMA);
+    /// unused with one pin).
+    pub rotate_bound_sigma: f64,
 }
 
 /// What a step does, with its options in SI.

@@ -31,13 +31,7 @@ use nalgebra::{
 };
 
 /// One station: what the robot reported and what the camera saw.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Station {
-    /// The gripper in the base, as the robot reports it.
-    pub base_from_gripper: Isometry3<f64>,
-    /// The pattern in the camera frame, as the camera estimates it.
-    pub camera_from_pattern: Isometry3<f64>,
-}
+pub use crate::model::Station;
 
 /// The measurement noise, as left-perturbation covariances.
 #[derive(Debug, Clone, Copy, PartialEq)]

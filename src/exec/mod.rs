@@ -6,9 +6,16 @@
 //! [`ExecConfig`] with the run's seed. Produces a [`Trace`]: per step the
 //! outcome, the times, the conversions and approximations, and the beliefs.
 //! Expected failures (a hole not found, a measurement that contradicts the
-//! belief, a cell fault) are step outcomes; after one the executor sends no
-//! further command and returns the partial trace. `Err` is kept for misuse
-//! (a description that cannot serve the task).
+//! belief, a refusal of the planner, a cell fault, a cancel) are step
+//! outcomes; after one the executor sends no further command and returns
+//! the partial trace. `Err` is kept for misuse (a description that cannot
+//! serve the task).
+//!
+//! Step functions return `Result<StepOutcome, Stop>` and write what they
+//! measured into their typed record as they go, so a cell fault or a
+//! cancel propagates with `?` and the trace still holds the record so far.
+//! Every cell call goes through [`Context`], which checks the run's
+//! [`CancelToken`] first and hands it to every motion.
 
 mod expect;
 mod insert;
@@ -18,12 +25,17 @@ mod touch;
 pub mod trace;
 
 pub use store::{BeliefStore, CameraLink, Frame, PartBelief, Representation, StepLog};
-pub use trace::{ExpectationRecord, PartRecord, RunOutcome, StepOutcome, StepRecord, Trace};
+pub use trace::{
+    ExpectationRecord, PartRecord, Refusal, RunOutcome, StepOutcome, StepRecord, Trace,
+};
 
 use crate::belief::{CorrelatedPose, FitConfig, PoseGaussian};
-use crate::cell::{Cell, CellDescription, FeatureGeometry, FeatureShape, PartGeometry};
+use crate::cell::{
+    CancelToken, Cell, CellDescription, CellError, FeatureGeometry, FeatureShape, PartGeometry,
+};
 use crate::check::{FeatureKind, StepKind, Task};
 use crate::diagnostic::Diagnostic;
+use crate::record::StepDetails;
 use rand::SeedableRng;
 use rand::rngs::StdRng;
 use std::time::Instant;
@@ -39,6 +51,10 @@ pub struct ExecConfig {
     pub retreat_m: f64,
     /// Speed of free motions (m/s), capped by the cell's limit. Default 0.1.
     pub free_speed_m_s: f64,
+    /// Cancels the run from another thread (Ctrl-C): the motion in progress
+    /// stops, and the run ends with [`RunOutcome::Cancelled`] and its
+    /// partial trace. Every motion receives it.
+    pub cancel: CancelToken,
 }
 
 impl Default for ExecConfig {
@@ -48,6 +64,7 @@ impl Default for ExecConfig {
             fit: FitConfig::default(),
             retreat_m: 0.05,
             free_speed_m_s: 0.1,
+            cancel: CancelToken::new(),
         }
     }
 }
@@ -64,6 +81,45 @@ pub enum ExecError {
     Internal(String),
 }
 
+/// Why a step ended before its end.
+#[derive(Debug)]
+pub(crate) enum Stop {
+    /// The cell faulted.
+    Fault(CellError),
+    /// The run's token was cancelled.
+    Cancelled,
+    /// Misuse: the run cannot go on.
+    Misuse(ExecError),
+}
+
+impl From<CellError> for Stop {
+    fn from(error: CellError) -> Stop {
+        match error {
+            CellError::Cancelled => Stop::Cancelled,
+            error => Stop::Fault(error),
+        }
+    }
+}
+
+impl From<ExecError> for Stop {
+    fn from(error: ExecError) -> Stop {
+        Stop::Misuse(error)
+    }
+}
+
+/// What a step function writes as it goes: its log, the parts it acts on
+/// and its typed record.
+#[derive(Debug, Default)]
+pub(crate) struct Step<R> {
+    pub log: StepLog,
+    pub subjects: Vec<String>,
+    pub record: R,
+}
+
+/// The most pairs one insertion of this build inserts at once (the
+/// language allows more; [`preflight`] refuses them before anything moves).
+pub const MAX_PINS: usize = 2;
+
 /// The steps this build can run, and why the others cannot.
 pub fn unavailable_reason(kind: &StepKind) -> Option<&'static str> {
     match kind {
@@ -72,7 +128,7 @@ pub fn unavailable_reason(kind: &StepKind) -> Option<&'static str> {
         | StepKind::Grasp { .. }
         | StepKind::Calibrate { .. }
         | StepKind::Touch { .. } => None,
-        StepKind::Insert(insert) if insert.pairs.len() > 2 => {
+        StepKind::Insert(insert) if insert.pairs.len() > MAX_PINS => {
             Some("insertion of more than two pins at once")
         }
         StepKind::Insert(_) => None,
@@ -138,12 +194,31 @@ pub(crate) struct Context<'a> {
 }
 
 impl Context<'_> {
-    /// Calls the cell, timing the call so that compute time excludes it.
-    pub fn cell<T>(&mut self, call: impl FnOnce(&mut dyn Cell) -> T) -> T {
+    /// Calls the cell with the run's cancel token, timing the call so that
+    /// compute time excludes it. Once the token is cancelled no call
+    /// reaches the cell.
+    pub fn cell<T>(
+        &mut self,
+        call: impl FnOnce(&mut dyn Cell, &CancelToken) -> Result<T, CellError>,
+    ) -> Result<T, Stop> {
+        let cancel = &self.config.cancel;
+        if cancel.is_cancelled() {
+            return Err(Stop::Cancelled);
+        }
         let start = Instant::now();
-        let result = call(&mut *self.cell);
+        let result = call(&mut *self.cell, cancel);
         self.cell_wall += start.elapsed().as_secs_f64();
-        result
+        result.map_err(Stop::from)
+    }
+
+    /// The cell's clock.
+    pub fn now(&self) -> f64 {
+        self.cell.now()
+    }
+
+    /// The cell's ground truth, for the trace only.
+    pub fn truth(&self) -> Option<&dyn crate::cell::GroundTruth> {
+        self.cell.truth()
     }
 
     /// The camera's pose in the base: as calibrated during this run, or as
@@ -234,10 +309,19 @@ pub fn run(
     cell: &mut dyn Cell,
     config: &ExecConfig,
 ) -> Result<Trace, ExecError> {
+    execute(task, description, cell, config).map(|(trace, _)| trace)
+}
+
+/// Like [`run`], with every part's belief at the end of the run.
+pub fn execute(
+    task: &Task,
+    description: &CellDescription,
+    cell: &mut dyn Cell,
+    config: &ExecConfig,
+) -> Result<(Trace, BeliefStore), ExecError> {
     let geometry = part_geometry(task);
     let cell_name = cell.name().to_string();
     let mut steps_run: Vec<StepRecord> = Vec::new();
-    let prepared = cell.prepare(&geometry);
     let mut ctx = Context {
         description,
         config,
@@ -248,18 +332,19 @@ pub fn run(
         cell_wall: 0.0,
         calibrated: Default::default(),
     };
-    let mut failed = false;
-    if let Err(error) = prepared {
-        failed = true;
+    let parts = ctx.geometry.clone();
+    let prepared = ctx.cell(|c, _| c.prepare(&parts));
+    let mut failed = None;
+    if let Err(stop) = prepared {
+        let outcome = stop_outcome(stop)?;
+        failed = Some(outcome.clone());
         steps_run.push(StepRecord {
             index: 0,
             label: None,
             verb: "prepare",
             line: 0,
             text: "prepare the cell".to_string(),
-            outcome: StepOutcome::CellFault {
-                error: error.to_string(),
-            },
+            outcome,
             cell_time_s: 0.0,
             compute_time_s: 0.0,
             cell_wall_time_s: 0.0,
@@ -267,38 +352,54 @@ pub fn run(
             approximations: Vec::new(),
             subjects: Vec::new(),
             parts: Default::default(),
-            details: serde_json::json!({}),
+            details: StepDetails::Prepare,
         });
     }
     for (index, step) in task.steps.iter().enumerate() {
-        if failed {
+        if failed.is_some() {
             break;
         }
-        let cell_start = ctx.cell.now();
+        let cell_start = ctx.now();
         let wall_start = Instant::now();
         ctx.cell_wall = 0.0;
-        let result = match &step.kind {
+        let done = match &step.kind {
             StepKind::Locate {
                 part,
                 camera,
                 samples,
-            } => steps::locate(&mut ctx, *part, camera, *samples)?,
-            StepKind::Release { part } => steps::release(&mut ctx, *part)?,
+            } => finish(&mut ctx, StepDetails::Locate, |ctx, out| {
+                steps::locate(ctx, *part, camera, *samples, out)
+            })?,
+            StepKind::Release { part } => finish(&mut ctx, StepDetails::Release, |ctx, out| {
+                steps::release(ctx, *part, out)
+            })?,
             StepKind::Grasp {
                 part,
                 particles,
                 force,
                 sigma_width,
-            } => steps::grasp(&mut ctx, *part, *particles, *force, *sigma_width)?,
+            } => finish(&mut ctx, StepDetails::Grasp, |ctx, out| {
+                steps::grasp(ctx, *part, *particles, *force, *sigma_width, out)
+            })?,
             StepKind::Touch {
                 part,
                 touches,
                 particles,
-            } => touch::touch(&mut ctx, *part, *touches, *particles)?,
-            StepKind::Insert(insert) => insert::insert(&mut ctx, insert)?,
-            StepKind::Calibrate { camera, pairs } => steps::calibrate(&mut ctx, camera, *pairs)?,
+            } => finish(&mut ctx, StepDetails::Touch, |ctx, out| {
+                touch::touch(ctx, *part, *touches, *particles, out)
+            })?,
+            StepKind::Insert(insert) => finish(
+                &mut ctx,
+                |record| StepDetails::Insert(Box::new(record)),
+                |ctx, out| insert::insert(ctx, insert, out),
+            )?,
+            StepKind::Calibrate { camera, pairs } => {
+                finish(&mut ctx, StepDetails::Calibrate, |ctx, out| {
+                    steps::calibrate(ctx, camera, *pairs, out)
+                })?
+            }
         };
-        let truth = ctx.cell.truth();
+        let truth = ctx.truth();
         let parts = ctx
             .store
             .iter()
@@ -307,38 +408,81 @@ pub fn run(
             })
             .collect();
         let compute = (wall_start.elapsed().as_secs_f64() - ctx.cell_wall).max(0.0);
-        failed = !result.outcome.is_ok();
+        if !done.outcome.is_ok() {
+            failed = Some(done.outcome.clone());
+        }
         steps_run.push(StepRecord {
             index,
             label: step.label.clone(),
             verb: step.verb(),
             line: step.line,
             text: step.text.clone(),
-            outcome: result.outcome,
-            cell_time_s: ctx.cell.now() - cell_start,
+            outcome: done.outcome,
+            cell_time_s: ctx.now() - cell_start,
             compute_time_s: compute,
             cell_wall_time_s: ctx.cell_wall,
-            conversions: result.log.conversions,
-            approximations: result.log.approximations,
-            subjects: result.subjects,
+            conversions: done.log.conversions,
+            approximations: done.log.approximations,
+            subjects: done.subjects,
             parts,
-            details: result.details,
+            details: done.details,
         });
     }
     let expectations = expect::evaluate(task, &steps_run);
-    let outcome = if failed {
-        RunOutcome::StepFailed
+    let outcome = if let Some(failed) = failed {
+        match failed {
+            StepOutcome::Cancelled => RunOutcome::Cancelled,
+            _ => RunOutcome::StepFailed,
+        }
     } else if expectations.iter().all(|e| e.passed) {
         RunOutcome::Succeeded
     } else {
         RunOutcome::ExpectationFailed
     };
-    Ok(Trace {
+    let trace = Trace {
         task: task.name.clone(),
         seed: config.seed,
         cell: cell_name,
         outcome,
         steps: steps_run,
         expectations,
+    };
+    Ok((trace, ctx.store))
+}
+
+/// A finished step: its outcome, log, subjects and record.
+struct Done {
+    outcome: StepOutcome,
+    log: StepLog,
+    subjects: Vec<String>,
+    details: StepDetails,
+}
+
+/// The outcome a [`Stop`] ends a step with; misuse ends the run.
+fn stop_outcome(stop: Stop) -> Result<StepOutcome, ExecError> {
+    match stop {
+        Stop::Fault(error) => Ok(StepOutcome::CellFault { error }),
+        Stop::Cancelled => Ok(StepOutcome::Cancelled),
+        Stop::Misuse(error) => Err(error),
+    }
+}
+
+/// Runs one step function and turns what it wrote into a [`Done`]: a fault
+/// or a cancel becomes the outcome, with the record as far as it got.
+fn finish<R: Default>(
+    ctx: &mut Context<'_>,
+    wrap: impl FnOnce(R) -> StepDetails,
+    body: impl FnOnce(&mut Context<'_>, &mut Step<R>) -> Result<StepOutcome, Stop>,
+) -> Result<Done, ExecError> {
+    let mut step = Step::default();
+    let outcome = match body(ctx, &mut step) {
+        Ok(outcome) => outcome,
+        Err(stop) => stop_outcome(stop)?,
+    };
+    Ok(Done {
+        outcome,
+        log: step.log,
+        subjects: step.subjects,
+        details: wrap(step.record),
     })
 }

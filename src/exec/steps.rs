@@ -3,43 +3,20 @@
 //! writes the beliefs it produces, and returns the step's outcome; a cell
 //! fault ends the step at once.
 
-use super::store::{CameraLink, Frame, PartBelief, Representation, StepLog};
+use super::store::{CameraLink, Frame, PartBelief, Representation, StepLog, through_camera};
 use super::trace::StepOutcome;
-use super::{Context, ExecError};
+use super::{Context, ExecError, Step, Stop};
 use crate::belief::{Particles, PoseGaussian};
 use crate::cell::{CellError, GripOutcome, Observation};
 use crate::estimate::camera::{CameraModel, register, register_without_prior, uncertainty};
 use crate::estimate::grasp::{self as grasp_filter, GraspUpdate, SqueezeModel};
-use crate::estimate::handeye::{self, HandEyeNoise, Station as HandEyeStation};
-use nalgebra::{Isometry3, Matrix3, Translation3, UnitQuaternion, Vector3};
+use crate::estimate::handeye::{self, HandEyeNoise};
+use crate::record::{
+    CalibrateRecord, GraspRecord, LocateRecord, OutcomeMass, PointCloudRecord, PoseRecord,
+    ReleaseRecord, SigmaPair,
+};
+use nalgebra::{Isometry3, Matrix3, Translation3, Vector3};
 use rand::RngExt;
-use serde_json::json;
-
-/// The result of a step function.
-pub(super) struct StepResult {
-    pub outcome: StepOutcome,
-    pub log: StepLog,
-    pub subjects: Vec<String>,
-    pub details: serde_json::Value,
-}
-
-impl StepResult {
-    pub(super) fn new(subjects: Vec<String>) -> StepResult {
-        StepResult {
-            outcome: StepOutcome::Ok,
-            log: StepLog::default(),
-            subjects,
-            details: json!({}),
-        }
-    }
-
-    pub(super) fn fault(mut self, error: CellError) -> StepResult {
-        self.outcome = StepOutcome::CellFault {
-            error: error.to_string(),
-        };
-        self
-    }
-}
 
 /// A part's belief in the base as a Gaussian, for a step (`verb`) the
 /// checker only lets through when it is there: its absence is an internal
@@ -48,10 +25,10 @@ pub(super) fn in_base(
     ctx: &mut Context<'_>,
     name: &str,
     verb: &str,
-    result: &mut StepResult,
+    log: &mut StepLog,
 ) -> Result<PoseGaussian, ExecError> {
     let fit = ctx.config.fit.clone();
-    let Some((frame, belief)) = ctx.store.as_gaussian(name, &fit, &mut result.log) else {
+    let Some((frame, belief)) = ctx.store.as_gaussian(name, &fit, log) else {
         return Err(ExecError::Internal(format!(
             "{verb} of {name}, which has no belief"
         )));
@@ -71,21 +48,20 @@ pub(super) fn locate(
     part: usize,
     camera: &str,
     samples: usize,
-) -> Result<StepResult, ExecError> {
+    out: &mut Step<LocateRecord>,
+) -> Result<StepOutcome, Stop> {
     let geometry = ctx.geometry[part].clone();
     let name = geometry.name.clone();
-    let mut result = StepResult::new(vec![name.clone()]);
+    out.subjects = vec![name.clone()];
+    out.record.camera = camera.to_string();
     let base_from_camera = ctx.camera_pose(camera)?;
     let full = ctx.camera_full(camera)?;
     let hint = ctx.store.get(&name).and_then(|b| match &b.representation {
         Representation::Gaussian(g) if b.frame == Frame::Base => Some(*g.mean()),
         _ => None,
     });
-    let observation = match ctx.cell(|c| c.observe(camera, &geometry, hint.as_ref())) {
-        Ok(o) => o,
-        Err(error) => return Ok(result.fault(error)),
-    };
-    let mut cloud_note: Option<serde_json::Value> = None;
+    let observation = ctx.cell(|c, _| c.observe(camera, &geometry, hint.as_ref()))?;
+    let mut cloud_note: Option<PointCloudRecord> = None;
     let camera_from_part = match observation {
         Observation::Pose {
             camera_from_part,
@@ -94,7 +70,7 @@ pub(super) fn locate(
         } => match PoseGaussian::new(camera_from_part, cov_rot, cov_trans) {
             Ok(g) => g,
             Err(error) => {
-                return Ok(result.fault(CellError::Device {
+                return Err(Stop::Fault(CellError::Device {
                     message: format!("the camera reported an invalid pose estimate: {error}"),
                 }));
             }
@@ -135,14 +111,14 @@ pub(super) fn locate(
             });
             match estimate {
                 Ok((fit, belief)) => {
-                    cloud_note = Some(json!({
-                        "points": points_in_camera.len(),
-                        "rms_m": fit.rms,
-                        "iterations": fit.iterations,
-                        "samples": samples,
-                        "from_prior": hint.is_some(),
-                    }));
-                    result.log.approximations.push(format!(
+                    cloud_note = Some(PointCloudRecord {
+                        points: points_in_camera.len(),
+                        rms_m: fit.rms,
+                        iterations: fit.iterations,
+                        samples,
+                        from_prior: hint.is_some(),
+                    });
+                    out.log.approximations.push(format!(
                         "{name}: {} points registered to the box (RMS {:.2} mm); covariance from {samples} Monte Carlo draws of the calibration and depth noise",
                         points_in_camera.len(),
                         fit.rms * 1e3
@@ -150,27 +126,26 @@ pub(super) fn locate(
                     belief
                 }
                 Err(error) => {
-                    result.outcome = StepOutcome::MeasurementInconsistent {
+                    return Ok(StepOutcome::MeasurementInconsistent {
                         detail: format!("registration of {name}: {error}"),
-                    };
-                    return Ok(result);
+                    });
                 }
             }
         }
     };
     let base_from_part = full.compose(&camera_from_part);
     let dropped = base_from_camera.dropped_cross_covariance(&camera_from_part);
-    result.log.approximations.push(format!(
+    out.log.approximations.push(format!(
         "{name}: first-order propagation through the camera pose; dropped rotation–translation correlation up to {:.2}",
         dropped.max_correlation
     ));
     if cloud_note.is_none() {
-        result.log.approximations.push(format!(
+        out.log.approximations.push(format!(
             "{name}: the camera reported a pose with covariance; samples={samples} are for point clouds and were not drawn"
         ));
     }
     if ctx.store.get(&name).is_some() {
-        result.log.approximations.push(format!(
+        out.log.approximations.push(format!(
             "{name}: the earlier belief is replaced, not fused (camera estimates share the hand-eye error)"
         ));
     }
@@ -179,17 +154,15 @@ pub(super) fn locate(
     let only_hand_eye = full.compose(&PoseGaussian::exact(*camera_from_part.mean()));
     let sigmas = |g: &PoseGaussian| {
         let s = g.in_part_frame().sigmas();
-        json!({ "trans_m": [s.trans.x, s.trans.y, s.trans.z], "rot_rad": [s.rot.x, s.rot.y, s.rot.z] })
+        SigmaPair {
+            rot_rad: [s.rot.x, s.rot.y, s.rot.z],
+            trans_m: [s.trans.x, s.trans.y, s.trans.z],
+        }
     };
-    result.details = json!({
-        "camera": camera,
-        "camera_contribution": sigmas(&only_camera),
-        "hand_eye_contribution": sigmas(&only_hand_eye),
-        "dropped_max_correlation": dropped.max_correlation,
-    });
-    if let Some(note) = cloud_note {
-        result.details["point_cloud"] = note;
-    }
+    out.record.camera_contribution = Some(sigmas(&only_camera));
+    out.record.hand_eye_contribution = Some(sigmas(&only_hand_eye));
+    out.record.dropped_max_correlation = Some(dropped.max_correlation);
+    out.record.point_cloud = cloud_note;
     ctx.store.set(
         &name,
         PartBelief {
@@ -201,36 +174,33 @@ pub(super) fn locate(
             }),
         },
     );
-    Ok(result)
+    Ok(StepOutcome::Ok)
 }
 
 /// `release PART`: open the gripper, retreat, and express the held belief
 /// in the base through the robot's reported tool pose and its positioning
 /// uncertainty.
-pub(super) fn release(ctx: &mut Context<'_>, part: usize) -> Result<StepResult, ExecError> {
+pub(super) fn release(
+    ctx: &mut Context<'_>,
+    part: usize,
+    out: &mut Step<ReleaseRecord>,
+) -> Result<StepOutcome, Stop> {
     let name = ctx.geometry[part].name.clone();
-    let mut result = StepResult::new(vec![name.clone()]);
-    let tool = match ctx.cell(|c| c.tool_pose()) {
-        Ok(t) => t,
-        Err(error) => return Ok(result.fault(error)),
-    };
+    out.subjects = vec![name.clone()];
+    out.record.retreat_m = ctx.config.retreat_m;
+    let tool = ctx.cell(|c, _| c.tool_pose())?;
+    out.record.tool = Some(PoseRecord::from(&tool));
     let opening = ctx.description.gripper.max_opening_m;
-    if let Err(error) = ctx.cell(|c| c.open_gripper(opening)) {
-        return Ok(result.fault(error));
-    }
+    ctx.cell(|c, _| c.open_gripper(opening))?;
     let retreat = Isometry3::from_parts(
         Translation3::from(tool.translation.vector + nalgebra::Vector3::z() * ctx.config.retreat_m),
         tool.rotation,
     );
     let speed = ctx.free_speed();
-    if let Err(error) = ctx.cell(|c| c.move_to(&retreat, speed)) {
-        return Ok(result.fault(error));
-    }
+    ctx.cell(|c, k| c.move_to(&retreat, speed, k))?;
     let base_from_gripper = ctx.tool_belief(&tool)?;
     let Some(held) = ctx.store.get(&name).cloned() else {
-        return Err(ExecError::Internal(format!(
-            "release of {name}, which has no belief"
-        )));
+        return Err(ExecError::Internal(format!("release of {name}, which has no belief")).into());
     };
     // Particles keep their camera draws (each maps one to one); a
     // Gaussian through the tool no longer factors through the camera.
@@ -240,7 +210,7 @@ pub(super) fn release(ctx: &mut Context<'_>, part: usize) -> Result<StepResult, 
     };
     let in_base = match held.representation {
         Representation::Gaussian(gripper_from_part) => {
-            result.log.approximations.push(format!(
+            out.log.approximations.push(format!(
                 "{name}: first-order propagation through the tool pose (robot σ {:.2} mm)",
                 ctx.description.robot.position_sigma_m * 1e3
             ));
@@ -271,8 +241,7 @@ pub(super) fn release(ctx: &mut Context<'_>, part: usize) -> Result<StepResult, 
             link,
         },
     );
-    result.details = json!({ "tool": crate::exec::trace::PoseRecord::from(&tool), "retreat_m": ctx.config.retreat_m });
-    Ok(result)
+    Ok(StepOutcome::Ok)
 }
 
 /// `calibrate CAMERA handeye pairs=N`: the cell moves the pattern through
@@ -282,17 +251,15 @@ pub(super) fn calibrate(
     ctx: &mut Context<'_>,
     camera: &str,
     pairs: usize,
-) -> Result<StepResult, ExecError> {
-    let mut result = StepResult::new(Vec::new());
+    out: &mut Step<CalibrateRecord>,
+) -> Result<StepOutcome, Stop> {
+    out.record.camera = camera.to_string();
     let description = ctx
         .description
         .camera(camera)
         .ok_or_else(|| ExecError::Description(format!("no camera `{camera}`")))?
         .clone();
-    let stations = match ctx.cell(|c| c.calibration_stations(camera, 2 * pairs)) {
-        Ok(s) => s,
-        Err(error) => return Ok(result.fault(error)),
-    };
+    let stations = ctx.cell(|c, _| c.calibration_stations(camera, 2 * pairs))?;
     let robot = &ctx.description.robot;
     let (camera_rot, camera_trans) = description.estimate_noise();
     let noise = HandEyeNoise {
@@ -301,45 +268,34 @@ pub(super) fn calibrate(
         camera_rot,
         camera_trans,
     };
-    let stations: Vec<HandEyeStation> = stations
-        .iter()
-        .map(|s| HandEyeStation {
-            base_from_gripper: s.base_from_gripper,
-            camera_from_pattern: s.camera_from_pattern,
-        })
-        .collect();
     let solved = match handeye::calibrate(&stations, &noise) {
         Ok(solved) => solved,
         Err(error) => {
-            result.outcome = StepOutcome::MeasurementInconsistent {
+            return Ok(StepOutcome::MeasurementInconsistent {
                 detail: format!("calibration of `{camera}`: {error}"),
-            };
-            return Ok(result);
+            });
         }
     };
     let pose = solved.base_from_camera.clone();
     let s = pose.sigmas();
-    let mut details = json!({
-        "camera": camera,
-        "pairs": solved.pairs,
-        "iterations": solved.iterations,
-        "normalized_cost": solved.normalized_cost,
-        "base_from_camera": crate::exec::trace::PoseRecord::from(pose.mean()),
-        "sigma_rot_rad": [s.rot.x, s.rot.y, s.rot.z],
-        "sigma_trans_m": [s.trans.x, s.trans.y, s.trans.z],
-    });
-    if let Some(truth) = ctx.cell.truth().and_then(|t| t.camera_in_base(camera)) {
+    let record = &mut out.record;
+    record.pairs = Some(solved.pairs);
+    record.iterations = Some(solved.iterations);
+    record.normalized_cost = Some(solved.normalized_cost);
+    record.base_from_camera = Some(PoseRecord::from(pose.mean()));
+    record.sigma_rot_rad = Some([s.rot.x, s.rot.y, s.rot.z]);
+    record.sigma_trans_m = Some([s.trans.x, s.trans.y, s.trans.z]);
+    if let Some(truth) = ctx.truth().and_then(|t| t.camera_in_base(camera)) {
         let (nees, dof) = pose.nees(&truth);
-        details["nees"] = json!(nees);
-        details["nees_dof"] = json!(dof);
+        out.record.nees = Some(nees);
+        out.record.nees_dof = Some(dof);
     }
-    result.details = details;
-    result.log.approximations.push(format!(
+    out.log.approximations.push(format!(
         "`{camera}`: the calibration's rotation–translation cross-covariance is dropped (decoupled Gaussian)"
     ));
     ctx.calibrated
         .insert(camera.to_string(), solved.full.clone());
-    Ok(result)
+    Ok(StepOutcome::Ok)
 }
 
 /// How far above a part's top the gripper comes before it descends (m).
@@ -348,33 +304,6 @@ const APPROACH_CLEARANCE: f64 = 0.03;
 const APPROACH_SPEED: f64 = 0.05;
 /// Closing speed of each jaw (m/s).
 const CLOSING_SPEED: f64 = 0.03;
-
-/// Where the gripper closes on a standing box: over the belief's mean,
-/// closing along the part's shorter horizontal side, z down, the pads in
-/// the lower third of the box (a tall box pushed higher tips).
-pub(super) fn grasp_pose(
-    mean: &Isometry3<f64>,
-    size: &Vector3<f64>,
-    pad_width: f64,
-) -> Isometry3<f64> {
-    let part_x = mean.rotation * Vector3::x();
-    let mut yaw = part_x.y.atan2(part_x.x);
-    if size.x > size.y {
-        yaw += std::f64::consts::FRAC_PI_2;
-    }
-    let pad_half = pad_width / 2.0;
-    let height = if size.z > 2.0 * pad_half + 0.006 {
-        (size.z / 3.0).clamp(pad_half + 0.003, 0.04)
-    } else {
-        size.z / 2.0
-    };
-    let bottom = mean.translation.z - size.z / 2.0;
-    Isometry3::from_parts(
-        Translation3::new(mean.translation.x, mean.translation.y, bottom + height),
-        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw)
-            * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI),
-    )
-}
 
 /// `grasp PART planar`: close the jaws on the part where the belief says
 /// it is, then move its particles through the quasi-static squeeze and
@@ -386,15 +315,16 @@ pub(super) fn grasp(
     particles: usize,
     force: f64,
     sigma_width: f64,
-) -> Result<StepResult, ExecError> {
+    out: &mut Step<GraspRecord>,
+) -> Result<StepOutcome, Stop> {
     let geometry = ctx.geometry[part].clone();
     let name = geometry.name.clone();
-    let mut result = StepResult::new(vec![name.clone()]);
-    let located = in_base(ctx, &name, "grasp", &mut result)?;
+    out.subjects = vec![name.clone()];
+    let located = in_base(ctx, &name, "grasp", &mut out.log)?;
     let fit = ctx.config.fit.clone();
     let gripper = &ctx.description.gripper;
     let pad_width = gripper.pad_width_m;
-    let tool = grasp_pose(located.mean(), &geometry.size, pad_width);
+    let tool = crate::plan::grasp::grasp_pose(located.mean(), &geometry.size, pad_width);
     let above = Isometry3::from_parts(
         Translation3::from(
             tool.translation.vector + Vector3::z() * (geometry.size.z + APPROACH_CLEARANCE),
@@ -403,23 +333,18 @@ pub(super) fn grasp(
     );
     let opening = gripper.max_opening_m;
     let free = ctx.free_speed();
-    if let Err(error) = ctx.cell(|c| c.open_gripper(opening)) {
-        return Ok(result.fault(error));
-    }
-    if let Err(error) = ctx.cell(|c| c.move_to(&above, free)) {
-        return Ok(result.fault(error));
-    }
-    if let Err(error) = ctx.cell(|c| c.move_to(&tool, APPROACH_SPEED.min(free))) {
-        return Ok(result.fault(error));
-    }
-    let measured = match ctx.cell(|c| c.close_gripper(CLOSING_SPEED, force)) {
-        Ok(GripOutcome::Holding { width }) => width,
-        Ok(GripOutcome::Empty { width }) => {
-            result.outcome = StepOutcome::GraspMissed { width };
-            return Ok(result);
+    out.record.grasp = Some(PoseRecord::from(&tool));
+    ctx.cell(|c, _| c.open_gripper(opening))?;
+    ctx.cell(|c, k| c.move_to(&above, free, k))?;
+    ctx.cell(|c, k| c.move_to(&tool, APPROACH_SPEED.min(free), k))?;
+    let measured = match ctx.cell(|c, _| c.close_gripper(CLOSING_SPEED, force))? {
+        GripOutcome::Holding { width } => width,
+        GripOutcome::Empty { width } => {
+            out.record.measured_width_m = Some(width);
+            return Ok(StepOutcome::GraspMissed { width });
         }
-        Err(error) => return Ok(result.fault(error)),
     };
+    out.record.measured_width_m = Some(measured);
     // The prior in the gripper frame: each particle through its own draw of
     // the robot's positioning error.
     let base_from_gripper = ctx.tool_belief(&tool)?;
@@ -442,13 +367,8 @@ pub(super) fn grasp(
     let (in_base, camera_draws) = match located_by {
         Some((camera, camera_from_part)) => {
             let cameras = ctx.camera_full(&camera)?.sample(particles, &mut ctx.rng);
-            let seen = camera_from_part.sample(particles, &mut ctx.rng);
-            let poses = cameras
-                .iter()
-                .zip(seen.poses())
-                .map(|(c, p)| c * p)
-                .collect();
-            result.log.conversions.push(format!(
+            let poses = through_camera(&cameras, &camera_from_part, &mut ctx.rng);
+            out.log.conversions.push(format!(
                 "{name}: Gaussian -> {particles} particles, drawn through `{camera}` (its pose error kept per particle)"
             ));
             (Particles::uniform(poses), Some((camera, cameras)))
@@ -456,9 +376,9 @@ pub(super) fn grasp(
         None => {
             let Some((_, in_base)) =
                 ctx.store
-                    .as_particles(&name, particles, &mut ctx.rng, &mut result.log)
+                    .as_particles(&name, particles, &mut ctx.rng, &mut out.log)
             else {
-                return Err(ExecError::Internal(format!("{name} lost its belief")));
+                return Err(ExecError::Internal(format!("{name} lost its belief")).into());
             };
             (in_base, None)
         }
@@ -480,38 +400,38 @@ pub(super) fn grasp(
         gripper.pad_friction,
     );
     let seed = ctx.rng.random::<u64>();
-    let planned = crate::exec::trace::PoseRecord::from(&tool);
     match grasp_filter::update(&prior, &model, measured, sigma_width, seed) {
         GraspUpdate::Inconsistent { measured, nearest } => {
-            result.outcome = StepOutcome::MeasurementInconsistent {
+            out.record.nearest_predicted_m = Some(nearest);
+            Ok(StepOutcome::MeasurementInconsistent {
                 detail: format!(
                     "the fingers read {:.2} mm; the nearest width the belief predicts is {:.2} mm",
                     measured * 1e3,
                     nearest * 1e3
                 ),
-            };
-            result.details = json!({ "grasp": planned, "measured_width_m": measured, "nearest_predicted_m": nearest });
+            })
         }
         GraspUpdate::Updated(posterior) => {
             let [aligned, jammed, missed] = posterior.outcome_mass;
             if jammed > 0.01 {
-                result.log.approximations.push(format!(
+                out.log.approximations.push(format!(
                     "{name}: {:.0} % of the belief is a jammed grasp (a corner on a pad)",
                     jammed * 100.0
                 ));
             }
             if let Ok(report) = posterior.particles.fit(&fit) {
-                super::store::note_fit(&name, &report, &mut result.log);
+                super::store::note_fit(&name, &report, &mut out.log);
             }
-            result.details = json!({
-                "grasp": planned,
-                "measured_width_m": measured,
-                "sigma_width_m": sigma_width,
-                "ess": posterior.ess,
-                "resampled": posterior.resampled,
-                "outcome_mass": { "aligned": aligned, "jammed": jammed, "missed": missed },
-                "log_evidence": posterior.log_evidence,
+            let record = &mut out.record;
+            record.sigma_width_m = Some(sigma_width);
+            record.ess = Some(posterior.ess);
+            record.resampled = Some(posterior.resampled);
+            record.outcome_mass = Some(OutcomeMass {
+                aligned,
+                jammed,
+                missed,
             });
+            record.log_evidence = Some(posterior.log_evidence);
             let link = camera_draws.map(|(camera, cameras)| CameraLink::Drawn {
                 camera,
                 base_from_camera: posterior.ancestors.iter().map(|&i| cameras[i]).collect(),
@@ -524,9 +444,9 @@ pub(super) fn grasp(
                     link,
                 },
             );
+            Ok(StepOutcome::Ok)
         }
     }
-    Ok(result)
 }
 
 #[cfg(test)]
@@ -538,7 +458,8 @@ mod tests {
     use crate::cell::{
         CallKind, Cell, CellDescription, FeatureGeometry, GripOutcome, PartGeometry,
     };
-    use crate::exec::{BeliefStore, ExecConfig};
+    use crate::exec::{BeliefStore, ExecConfig, finish};
+    use crate::record::StepDetails;
     use nalgebra::{UnitQuaternion, Vector3};
     use rand::SeedableRng;
 
@@ -596,7 +517,8 @@ mod tests {
             &mut cell,
             Representation::Gaussian(held_gaussian()),
             |ctx| {
-                let result = release(ctx, 0).expect("runs");
+                let result = finish(ctx, StepDetails::Release, |ctx, out| release(ctx, 0, out))
+                    .expect("runs");
                 (result, ctx.store.get("obj2").cloned())
             },
         );
@@ -630,7 +552,8 @@ mod tests {
         let particles = held_gaussian().sample(2000, &mut rand::rngs::StdRng::seed_from_u64(2));
         let mut cell = ScriptedCell::new().with_tool_pose(tool());
         let belief = with_context(&mut cell, Representation::Particles(particles), |ctx| {
-            assert!(release(ctx, 0).expect("runs").outcome.is_ok());
+            let done = finish(ctx, StepDetails::Release, |ctx, out| release(ctx, 0, out));
+            assert!(done.expect("runs").outcome.is_ok());
             ctx.store.get("obj2").cloned()
         });
         let Some(PartBelief {
@@ -661,7 +584,10 @@ mod tests {
             let result = with_context(
                 &mut cell,
                 Representation::Gaussian(held_gaussian()),
-                |ctx| release(ctx, 0).expect("runs"),
+                |ctx| {
+                    finish(ctx, StepDetails::Release, |ctx, out| release(ctx, 0, out))
+                        .expect("runs")
+                },
             );
             assert!(
                 matches!(result.outcome, StepOutcome::CellFault { .. }),
@@ -682,7 +608,7 @@ mod tests {
         .expect("valid")
     }
 
-    fn grasp_with(cell: &mut dyn Cell) -> (StepResult, Option<PartBelief>) {
+    fn grasp_with(cell: &mut dyn Cell) -> (crate::exec::Done, Option<PartBelief>) {
         let description = CellDescription::builtin();
         let config = ExecConfig::default();
         let mut store = BeliefStore::new();
@@ -700,7 +626,10 @@ mod tests {
             cell_wall: 0.0,
             calibrated: Default::default(),
         };
-        let result = grasp(&mut ctx, 0, 2000, 30.0, 0.5e-3).expect("runs");
+        let result = finish(&mut ctx, StepDetails::Grasp, |ctx, out| {
+            grasp(ctx, 0, 2000, 30.0, 0.5e-3, out)
+        })
+        .expect("runs");
         (result, ctx.store.get("obj2").cloned())
     }
 
@@ -721,7 +650,7 @@ mod tests {
             ]
         );
         // The plan: over the mean, z down, closing (tool x) along the box's x.
-        let tool = grasp_pose(located().mean(), &part().size, 0.02);
+        let tool = crate::plan::grasp::grasp_pose(located().mean(), &part().size, 0.02);
         assert!((tool.translation.vector - Vector3::new(0.5, 0.08, 0.0367)).norm() < 1e-4);
         let closing = tool.rotation * Vector3::x();
         let box_x = located().mean().rotation * Vector3::x();

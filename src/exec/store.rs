@@ -3,12 +3,14 @@
 //! particles recorded as they happen.
 
 use crate::belief::{FitConfig, FitReport, Fitted, Particles, PoseGaussian};
+use nalgebra::Isometry3;
 use rand::rngs::StdRng;
+use schemars::JsonSchema;
 use serde::Serialize;
 use std::collections::BTreeMap;
 
 /// The frame a belief is expressed in.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, JsonSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum Frame {
     /// The robot base: `base_from_part`.
@@ -77,6 +79,55 @@ impl PartBelief {
             Representation::Particles(_) => "particles",
         }
     }
+
+    /// `n` draws of the belief's poses, with the camera pose each was drawn
+    /// with when the belief keeps them (particles drawn through a camera).
+    pub fn draws(&self, n: usize, rng: &mut StdRng) -> (Vec<Isometry3<f64>>, Option<CameraDraws>) {
+        match &self.representation {
+            Representation::Gaussian(g) => (g.sample(n, rng).poses().to_vec(), None),
+            Representation::Particles(p) => {
+                let picks = p.weights().systematic_indices(n, rng);
+                let poses = picks.iter().map(|&i| p.poses()[i]).collect();
+                let cameras = match &self.link {
+                    Some(CameraLink::Drawn {
+                        camera,
+                        base_from_camera,
+                    }) if base_from_camera.len() == p.len() => Some(CameraDraws {
+                        camera: camera.clone(),
+                        base_from_camera: picks.iter().map(|&i| base_from_camera[i]).collect(),
+                    }),
+                    _ => None,
+                };
+                (poses, cameras)
+            }
+        }
+    }
+}
+
+/// Draws of a camera's pose in the base, with the camera's name.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CameraDraws {
+    /// The camera.
+    pub camera: String,
+    /// One pose per draw.
+    pub base_from_camera: Vec<Isometry3<f64>>,
+}
+
+/// The one way to draw a part jointly with others through a shared camera:
+/// with each given draw of the camera's pose, a draw of the camera's own
+/// estimate of the part, composed (`base_from_camera ∘ camera_from_part`).
+/// Parts drawn with the same camera draws share the camera's pose error.
+pub fn through_camera(
+    base_from_camera: &[Isometry3<f64>],
+    camera_from_part: &PoseGaussian,
+    rng: &mut StdRng,
+) -> Vec<Isometry3<f64>> {
+    let seen = camera_from_part.sample(base_from_camera.len(), rng);
+    base_from_camera
+        .iter()
+        .zip(seen.poses())
+        .map(|(c, p)| c * p)
+        .collect()
 }
 
 /// Every part's belief, by part name.
@@ -94,6 +145,16 @@ impl BeliefStore {
     /// The belief about a part, if any.
     pub fn get(&self, part: &str) -> Option<&PartBelief> {
         self.beliefs.get(part)
+    }
+
+    /// The belief about a part as a Gaussian (particles fitted, the store
+    /// unchanged), with the frame it is in.
+    pub fn gaussian(&self, part: &str, fit: &FitConfig) -> Option<(Frame, PoseGaussian)> {
+        let belief = self.beliefs.get(part)?;
+        match &belief.representation {
+            Representation::Gaussian(g) => Some((belief.frame, g.clone())),
+            Representation::Particles(p) => Some((belief.frame, p.fit(fit).ok()?.single)),
+        }
     }
 
     /// Replaces the belief about a part.

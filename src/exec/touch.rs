@@ -9,18 +9,17 @@
 //! face; the touch itself is a guarded move along the face's believed
 //! normal at the probe's speed, stopping on the trigger force.
 
-use super::steps::StepResult;
 use super::store::{Frame, PartBelief, Representation};
 use super::trace::StepOutcome;
-use super::{Context, ExecError};
+use super::{Context, Step, Stop};
 use crate::belief::{CorrelatedPose, so3};
 use crate::cell::{FeatureShape, GuardedMove, GuardedOutcome, StopCondition};
 use crate::estimate::touch::{
     FACE_NAMES, Keepout, ProximityModel, ScalingSeries, TouchReading, TouchSession, TouchSetting,
     highest_corner, localize_from,
 };
+use crate::record::{ReadingRecord, TouchOne, TouchRecord};
 use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3, Vector6};
-use serde_json::json;
 use std::time::Instant;
 
 /// The table's top in the base frame (m).
@@ -44,11 +43,12 @@ pub(super) fn touch(
     part: usize,
     touches: usize,
     particles: usize,
-) -> Result<StepResult, ExecError> {
+    out: &mut Step<TouchRecord>,
+) -> Result<StepOutcome, Stop> {
     let geometry = ctx.geometry[part].clone();
     let name = geometry.name.clone();
-    let mut result = StepResult::new(vec![name.clone()]);
-    let located = super::steps::in_base(ctx, &name, "touch localize", &mut result)?;
+    out.subjects = vec![name.clone()];
+    let located = super::steps::in_base(ctx, &name, "touch localize", &mut out.log)?;
     let probe = ctx.description.probe.clone();
     let model = ProximityModel {
         half_extents: geometry.size / 2.0,
@@ -104,11 +104,41 @@ pub(super) fn touch(
     let free = ctx.free_speed();
     let speed = probe.speed_m_s.min(ctx.description.limits.max_speed_m_s);
 
-    if let Err(error) = ctx.cell(|c| c.deploy_probe(true)) {
-        return Ok(result.fault(error));
-    }
+    ctx.cell(|c, _| c.deploy_probe(true))?;
     let mut session = TouchSession::new(prior.clone(), setting, touches);
-    let mut records = Vec::new();
+    // A fault or a cancel mid-touch: the probe stowed if the cell still
+    // can, the touches so far in the trace.
+    let touched = touch_all(ctx, &mut session, &tool_at, safe_z, free, speed, out);
+    if let Err(stop) = touched {
+        let _ = ctx.cell.deploy_probe(false);
+        return Err(stop);
+    }
+    ctx.cell(|c, _| c.deploy_probe(false))?;
+    conclude(
+        ctx,
+        &name,
+        &model,
+        &prior,
+        &session,
+        particles,
+        probe.reach_m,
+        out,
+    )
+}
+
+/// The touches of a session, each planned from the ones before.
+#[allow(clippy::too_many_arguments)]
+fn touch_all(
+    ctx: &mut Context<'_>,
+    session: &mut TouchSession,
+    tool_at: &dyn Fn(&Point3<f64>) -> Isometry3<f64>,
+    safe_z: f64,
+    free: f64,
+    speed: f64,
+    out: &mut Step<TouchRecord>,
+) -> Result<(), Stop> {
+    let probe = ctx.description.probe.clone();
+    let offset = probe.tip_offset_m;
     let mut tip: Option<Point3<f64>> = None;
     while let Some(plan) = session.next_plan() {
         // Up, over, down to the start of the touch.
@@ -124,9 +154,7 @@ pub(super) fn touch(
         waypoints.push(plan.start);
         for w in &waypoints {
             let target = tool_at(w);
-            if let Err(error) = ctx.cell(|c| c.move_to(&target, free)) {
-                return Ok(stowed(ctx, result, error, &records));
-            }
+            ctx.cell(|c, k| c.move_to(&target, free, k))?;
         }
         let motion = GuardedMove {
             direction: plan.direction,
@@ -141,12 +169,7 @@ pub(super) fn touch(
                 },
             ]),
         };
-        let outcome = match ctx.cell(|c| c.guarded_move(&motion)) {
-            Ok(o) => o,
-            Err(error) => {
-                return Ok(stowed(ctx, result, error, &records));
-            }
-        };
+        let outcome = ctx.cell(|c, k| c.guarded_move(&motion, k))?;
         let reading = match outcome {
             GuardedOutcome::Contact {
                 base_from_tool,
@@ -168,55 +191,71 @@ pub(super) fn touch(
             },
         };
         session.record(plan, reading);
-        records.push(json!({
-            "face": FACE_NAMES[plan.face],
-            "point_in_part_m": plan.point_in_part.coords.as_slice(),
-            "start_m": plan.start.coords.as_slice(),
-            "direction": plan.direction.as_slice(),
-            "travel_m": plan.travel,
-            "reading": reading,
-            "innovation_sigmas": session.innovations().last().copied().flatten(),
-        }));
+        let xyz = |p: &Point3<f64>| [p.x, p.y, p.z];
+        out.record.touches.push(TouchOne {
+            face: FACE_NAMES[plan.face].to_string(),
+            point_in_part_m: xyz(&plan.point_in_part),
+            start_m: xyz(&plan.start),
+            direction: [plan.direction.x, plan.direction.y, plan.direction.z],
+            travel_m: plan.travel,
+            reading: match reading {
+                TouchReading::Contact { centre, normal } => ReadingRecord::Contact {
+                    centre: xyz(&centre),
+                    normal: [normal.x, normal.y, normal.z],
+                },
+                TouchReading::Miss { from, to } => ReadingRecord::Miss {
+                    from: xyz(&from),
+                    to: xyz(&to),
+                },
+            },
+            innovation_sigmas: session.innovations().last().copied().flatten(),
+            distance_sigmas: None,
+            outlier: None,
+        });
         // Back off along the approach before moving on.
         let back = tool_at(&plan.start);
-        if let Err(error) = ctx.cell(|c| c.move_to(&back, free)) {
-            return Ok(stowed(ctx, result, error, &records));
-        }
+        ctx.cell(|c, k| c.move_to(&back, free, k))?;
         tip = Some(plan.start);
     }
     if let Some(at) = tip {
         let up = tool_at(&Point3::new(at.x, at.y, safe_z.max(at.z)));
-        if let Err(error) = ctx.cell(|c| c.move_to(&up, free)) {
-            return Ok(stowed(ctx, result, error, &records));
-        }
+        ctx.cell(|c, k| c.move_to(&up, free, k))?;
     }
-    if let Err(error) = ctx.cell(|c| c.deploy_probe(false)) {
-        return Ok(result.fault(error));
-    }
+    Ok(())
+}
 
+/// The touches turned into the part's pose by the Scaling Series.
+#[allow(clippy::too_many_arguments)]
+fn conclude(
+    ctx: &mut Context<'_>,
+    name: &str,
+    model: &ProximityModel,
+    prior: &CorrelatedPose,
+    session: &TouchSession,
+    particles: usize,
+    reach_m: f64,
+    out: &mut Step<TouchRecord>,
+) -> Result<StepOutcome, Stop> {
     let readings = session.readings().to_vec();
     let contacts = readings
         .iter()
         .filter(|r| matches!(r, TouchReading::Contact { .. }))
         .count();
     if readings.is_empty() {
-        result.outcome = StepOutcome::MeasurementInconsistent {
+        return Ok(StepOutcome::MeasurementInconsistent {
             detail: format!(
                 "no touch of `{name}` is safe under its belief: its faces are too small for its uncertainty, or out of the probe's reach ({:.0} mm below the hand)",
-                probe.reach_m * 1e3
+                reach_m * 1e3
             ),
-        };
-        return Ok(result);
+        });
     }
     if contacts == 0 {
-        result.outcome = StepOutcome::MeasurementInconsistent {
+        return Ok(StepOutcome::MeasurementInconsistent {
             detail: format!(
                 "none of {} touches found `{name}` within its travel (the belief puts its faces there to 3σ)",
                 readings.len()
             ),
-        };
-        result.details = json!({ "touches": records });
-        return Ok(result);
+        });
     }
     let series = ScalingSeries {
         posterior_particles: particles,
@@ -225,22 +264,26 @@ pub(super) fn touch(
     let started = Instant::now();
     let hint = *session.belief().mean();
     let starts = vec![hint];
-    let estimate = match localize_from(&prior, &readings, &model, &series, &starts, &mut ctx.rng) {
+    let estimate = match localize_from(prior, &readings, model, &series, &starts, &mut ctx.rng) {
         Ok(e) => e,
         Err(error) => {
-            result.outcome = StepOutcome::MeasurementInconsistent {
+            return Ok(StepOutcome::MeasurementInconsistent {
                 detail: format!("the touches of `{name}` give no estimate: {error}"),
-            };
-            result.details = json!({ "touches": records });
-            return Ok(result);
+            });
         }
     };
     let compute_s = started.elapsed().as_secs_f64();
-    for (i, (record, fit)) in records.iter_mut().zip(&estimate.readings).enumerate() {
-        record["distance_sigmas"] = json!(fit.distance_sigmas);
-        record["outlier"] = json!(fit.outlier);
+    for (i, (record, fit)) in out
+        .record
+        .touches
+        .iter_mut()
+        .zip(&estimate.readings)
+        .enumerate()
+    {
+        record.distance_sigmas = Some(fit.distance_sigmas);
+        record.outlier = Some(fit.outlier);
         if fit.outlier {
-            result.log.approximations.push(format!(
+            out.log.approximations.push(format!(
                 "{name}: touch {} is {:.1}σ from the estimate: judged a wrong contact and outweighed",
                 i + 1,
                 fit.distance_sigmas
@@ -248,28 +291,26 @@ pub(super) fn touch(
         }
     }
     if let Some(gap) = estimate.rival_nats.filter(|g| *g < RIVAL_NATS) {
-        result.log.approximations.push(format!(
+        out.log.approximations.push(format!(
             "{name}: another pose explains the touches nearly as well ({gap:.1} nats less likely); the belief keeps the most likely"
         ));
     }
     let sd = |i: usize| estimate.gaussian.cov()[(i, i)].sqrt();
     let psd = |i: usize| prior.cov()[(i, i)].sqrt();
-    let mut details = json!({
-        "touches": records,
-        "contacts": contacts,
-        "misses": readings.len() - contacts,
-        "stages": estimate.stages,
-        "evaluations": estimate.evaluations,
-        "effective_sample_size": estimate.effective_sample_size,
-        "rival_nats": estimate.rival_nats,
-        "series_mode": estimate.series_mode,
-        "compute_s": compute_s,
-        "sigma_rot_rad": [sd(0), sd(1), sd(2)],
-        "sigma_trans_m": [sd(3), sd(4), sd(5)],
-        "prior_sigma_rot_rad": [psd(0), psd(1), psd(2)],
-        "prior_sigma_trans_m": [psd(3), psd(4), psd(5)],
-    });
-    if let Some(truth) = ctx.cell.truth().and_then(|t| t.part_in_base(&name)) {
+    let record = &mut out.record;
+    record.contacts = Some(contacts);
+    record.misses = Some(readings.len() - contacts);
+    record.stages = Some(estimate.stages);
+    record.evaluations = Some(estimate.evaluations);
+    record.effective_sample_size = Some(estimate.effective_sample_size);
+    record.rival_nats = estimate.rival_nats;
+    record.series_mode = Some(estimate.series_mode);
+    record.compute_s = Some(compute_s);
+    record.sigma_rot_rad = Some([sd(0), sd(1), sd(2)]);
+    record.sigma_trans_m = Some([sd(3), sd(4), sd(5)]);
+    record.prior_sigma_rot_rad = Some([psd(0), psd(1), psd(2)]);
+    record.prior_sigma_trans_m = Some([psd(3), psd(4), psd(5)]);
+    if let Some(truth) = ctx.truth().and_then(|t| t.part_in_base(name)) {
         let mean = estimate.gaussian.mean();
         let rot = so3::log(&(truth.rotation * mean.rotation.inverse()));
         let trans = truth.translation.vector - mean.translation.vector;
@@ -279,40 +320,24 @@ pub(super) fn touch(
             .cov()
             .try_inverse()
             .map(|inv| (d.transpose() * inv * d)[0]);
-        details["true_error_m"] = json!(trans.norm());
-        details["true_error_rad"] = json!(rot.norm());
-        details["true_nees"] = json!(nees);
+        record.true_error_m = Some(trans.norm());
+        record.true_error_rad = Some(rot.norm());
+        record.true_nees = nees;
     }
     if estimate.is_contradictory() {
-        result.outcome = StepOutcome::MeasurementInconsistent {
+        return Ok(StepOutcome::MeasurementInconsistent {
             detail: format!(
                 "{} of the {} touches of `{name}` are more than {OUTLIER_SIGMAS}σ from the best pose: the touches contradict each other (a wrong contact misled the plan, or the part is not the box declared)",
                 estimate.outliers(),
                 readings.len()
             ),
-        };
-        result.details = details;
-        return Ok(result);
+        });
     }
-    result.details = details;
     ctx.store.set(
-        &name,
+        name,
         PartBelief::new(Frame::Base, Representation::Particles(estimate.particles)),
     );
-    Ok(result)
-}
-
-/// A fault mid-touch: the probe stowed if the cell still can, the touches
-/// so far in the trace.
-fn stowed(
-    ctx: &mut Context<'_>,
-    mut result: StepResult,
-    error: crate::cell::CellError,
-    records: &[serde_json::Value],
-) -> StepResult {
-    let _ = ctx.cell(|c| c.deploy_probe(false));
-    result.details = json!({ "touches": records });
-    result.fault(error)
+    Ok(StepOutcome::Ok)
 }
 
 /// The highest point (base z) of any part believed in the base, at 3σ.

@@ -5,32 +5,15 @@
 
 use super::store::{Frame, PartBelief, Representation};
 use crate::belief::PoseGaussian;
-use crate::cell::GroundTruth;
-use nalgebra::{Isometry3, Matrix3};
+use crate::cell::{CellError, GroundTruth};
+pub use crate::record::{PoseRecord, Refusal};
+use crate::record::{StepDetails, rows};
+use schemars::JsonSchema;
 use serde::Serialize;
 use std::collections::BTreeMap;
 
-/// A pose in the trace: position (m) and unit quaternion (w, x, y, z).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct PoseRecord {
-    /// Position (m).
-    pub xyz_m: [f64; 3],
-    /// Orientation (w, x, y, z).
-    pub quat_wxyz: [f64; 4],
-}
-
-impl From<&Isometry3<f64>> for PoseRecord {
-    fn from(pose: &Isometry3<f64>) -> Self {
-        let q = pose.rotation.quaternion();
-        PoseRecord {
-            xyz_m: [pose.translation.x, pose.translation.y, pose.translation.z],
-            quat_wxyz: [q.w, q.i, q.j, q.k],
-        }
-    }
-}
-
 /// σ per axis of the part's own frame.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, JsonSchema)]
 pub struct SigmaRecord {
     /// σ along the part's x (m).
     pub x_m: f64,
@@ -61,7 +44,7 @@ impl SigmaRecord {
 }
 
 /// One part's belief after a step.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
 pub struct PartRecord {
     /// `base` or `gripper`.
     pub frame: Frame,
@@ -95,15 +78,6 @@ pub struct PartRecord {
 
 /// Particles shown in a trace, at most.
 const SHOWN_PARTICLES: usize = 200;
-
-/// A 3 × 3 matrix as rows, for JSON.
-pub(crate) fn rows(m: &Matrix3<f64>) -> [[f64; 3]; 3] {
-    [
-        [m[(0, 0)], m[(0, 1)], m[(0, 2)]],
-        [m[(1, 0)], m[(1, 1)], m[(1, 2)]],
-        [m[(2, 0)], m[(2, 1)], m[(2, 2)]],
-    ]
-}
 
 impl PartRecord {
     /// The record of a belief, with the truth when known.
@@ -178,8 +152,9 @@ impl PartRecord {
 }
 
 /// What a step's outcome was. Expected failures are outcomes, not errors.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
 #[serde(tag = "kind", rename_all = "snake_case")]
+#[non_exhaustive]
 pub enum StepOutcome {
     /// The step did what it should.
     Ok,
@@ -203,12 +178,20 @@ pub enum StepOutcome {
         /// The finger width (m).
         width: f64,
     },
-    /// The cell reported a fault.
-    CellFault {
-        /// The fault.
-        error: String,
+    /// The planner refused the step before anything moved.
+    Refused {
+        /// Why.
+        reason: Refusal,
     },
-    /// This build cannot run the step (its estimator has not landed).
+    /// The cell reported a fault; nothing was commanded after it.
+    CellFault {
+        /// The fault, with its measured numbers.
+        error: CellError,
+    },
+    /// The run was cancelled during the step; the motion in progress
+    /// stopped and nothing was commanded after it.
+    Cancelled,
+    /// This build cannot run the step.
     NotAvailable {
         /// What is missing.
         what: String,
@@ -229,14 +212,16 @@ impl StepOutcome {
             StepOutcome::Jammed { .. } => "jammed",
             StepOutcome::MeasurementInconsistent { .. } => "inconsistent",
             StepOutcome::GraspMissed { .. } => "grasp missed",
+            StepOutcome::Refused { .. } => "refused",
             StepOutcome::CellFault { .. } => "cell fault",
+            StepOutcome::Cancelled => "cancelled",
             StepOutcome::NotAvailable { .. } => "not available",
         }
     }
 }
 
 /// One step of a run.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
 pub struct StepRecord {
     /// 0-based index in the task.
     pub index: usize,
@@ -265,12 +250,12 @@ pub struct StepRecord {
     pub subjects: Vec<String>,
     /// Every part's belief after the step.
     pub parts: BTreeMap<String, PartRecord>,
-    /// Step-specific measurements.
-    pub details: serde_json::Value,
+    /// What the step measured, by its kind.
+    pub details: StepDetails,
 }
 
 /// The result of one expectation.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
 pub struct ExpectationRecord {
     /// The expectation's text.
     pub text: String,
@@ -287,8 +272,9 @@ pub struct ExpectationRecord {
 }
 
 /// How the run ended.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
+#[non_exhaustive]
 pub enum RunOutcome {
     /// Every step succeeded and every expectation held.
     Succeeded,
@@ -296,10 +282,16 @@ pub enum RunOutcome {
     ExpectationFailed,
     /// A step did not succeed; the run stopped there.
     StepFailed,
+    /// The run was cancelled (Ctrl-C, or its token from another thread).
+    Cancelled,
 }
 
 /// A whole run.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
+#[schemars(
+    title = "sigmatask run trace",
+    description = "One run of a task (`sigmatask run FILE --json OUT`). Lengths in m, angles in rad, forces in N, times in s."
+)]
 pub struct Trace {
     /// The task's name.
     pub task: String,
@@ -316,6 +308,18 @@ pub struct Trace {
 }
 
 impl Trace {
+    /// The JSON Schema of a trace, as `docs/trace.schema.json` holds it.
+    pub fn json_schema() -> String {
+        let mut schema = schemars::generate::SchemaSettings::draft2020_12()
+            .into_generator()
+            .into_root_schema_for::<Trace>();
+        schema.insert(
+            "$id".to_string(),
+            "https://sigmatask.invalid/trace.schema.json".into(),
+        );
+        serde_json::to_string_pretty(&schema).unwrap_or_default() + "\n"
+    }
+
     /// The trace as pretty JSON.
     pub fn to_json(&self) -> String {
         serde_json::to_string_pretty(self).unwrap_or_else(|_| "{}".to_string())
@@ -412,11 +416,17 @@ impl Trace {
             for line in step.conversions.iter().chain(&step.approximations) {
                 out.push_str(&format!("    ↳ {line}\n"));
             }
-            if let StepOutcome::CellFault { error } = &step.outcome {
-                out.push_str(&format!("    ↳ cell fault: {error}\n"));
-            }
-            if let StepOutcome::NotAvailable { what } = &step.outcome {
-                out.push_str(&format!("    ↳ not available: {what}\n"));
+            match &step.outcome {
+                StepOutcome::CellFault { error } => {
+                    out.push_str(&format!("    ↳ cell fault: {error}\n"));
+                }
+                StepOutcome::Refused { reason } => {
+                    out.push_str(&format!("    ↳ refused: {reason}\n"));
+                }
+                StepOutcome::NotAvailable { what } => {
+                    out.push_str(&format!("    ↳ not available: {what}\n"));
+                }
+                _ => {}
             }
             previous = Some(&step.parts);
         }

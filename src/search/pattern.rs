@@ -26,7 +26,9 @@ use rand_distr::StandardNormal;
 use serde::Serialize;
 
 /// Which pattern.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "lowercase")]
 pub enum PatternKind {
     /// Archimedean spiral from the mean.

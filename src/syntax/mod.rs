@@ -7,10 +7,9 @@
 
 pub mod ast;
 mod parser;
-mod span;
 
+pub use crate::span::Span;
 pub use parser::{KEYWORDS, grammar_accepts_file};
-pub use span::Span;
 
 use crate::diagnostic::Diagnostic;
 

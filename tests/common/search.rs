@@ -73,24 +73,31 @@ pub fn pressed_on(parts: &[PartGeometry], at: [f64; 2], seed: u64) -> (Box<dyn C
     description.placements = vec![exact("obj1", pin), exact("obj2", free)];
     let mut cell = sigmatask::cell::open(&description, seed).expect("the sim opens");
     cell.prepare(parts).expect("prepares");
-    cell.move_to(&down_at(free[0], free[1], 0.2), 0.2)
+    cell.move_to(&down_at(free[0], free[1], 0.2), 0.2, &CancelToken::new())
         .expect("above obj2");
-    cell.move_to(&down_at(free[0], free[1], 0.03), 0.1)
+    cell.move_to(&down_at(free[0], free[1], 0.03), 0.1, &CancelToken::new())
         .expect("around obj2");
     let grip = cell.close_gripper(0.03, 30.0).expect("closes");
     assert!(matches!(grip, GripOutcome::Holding { .. }), "{grip:?}");
     // obj2's bottom is 30 mm below the TCP; the pin tip is at 140 mm.
-    cell.move_to(&down_at(free[0], free[1], 0.2), 0.1)
+    cell.move_to(&down_at(free[0], free[1], 0.2), 0.1, &CancelToken::new())
         .expect("lifts");
-    cell.move_to(&down_at(pin[0] + at[0], pin[1] + at[1], 0.175), 0.1)
-        .expect("above the pin");
+    cell.move_to(
+        &down_at(pin[0] + at[0], pin[1] + at[1], 0.175),
+        0.1,
+        &CancelToken::new(),
+    )
+    .expect("above the pin");
     let contact = cell
-        .guarded_move(&GuardedMove {
-            direction: -Vector3::z_axis(),
-            travel: 0.02,
-            speed: 0.005,
-            stop: StopCondition::ForceAbove { newtons: 1.0 },
-        })
+        .guarded_move(
+            &GuardedMove {
+                direction: -Vector3::z_axis(),
+                travel: 0.02,
+                speed: 0.005,
+                stop: StopCondition::ForceAbove { newtons: 1.0 },
+            },
+            &CancelToken::new(),
+        )
         .expect("descends");
     assert!(
         matches!(contact, GuardedOutcome::Contact { .. }),

@@ -142,6 +142,14 @@ impl SimCell {
         Ok(())
     }
 
+    /// A motion's cancel token, checked between physics steps.
+    fn cancelled(&self, cancel: &CancelToken) -> Result<(), CellError> {
+        if cancel.is_cancelled() {
+            return Err(CellError::Cancelled);
+        }
+        Ok(())
+    }
+
     fn check_speed(&self, speed: f64) -> Result<(), CellError> {
         let limit = self.description.limits.max_speed_m_s;
         if !(speed > 0.0 && speed <= limit) {
@@ -493,7 +501,12 @@ impl Cell for SimCell {
         Ok(stations)
     }
 
-    fn move_to(&mut self, base_from_tool: &Isometry3<f64>, speed: f64) -> Result<(), CellError> {
+    fn move_to(
+        &mut self,
+        base_from_tool: &Isometry3<f64>,
+        speed: f64,
+        cancel: &CancelToken,
+    ) -> Result<(), CellError> {
         self.check_speed(speed)?;
         Self::check_workspace(base_from_tool)?;
         let start = self.world()?.wrist_pose();
@@ -510,6 +523,7 @@ impl Cell for SimCell {
             let s = t * t * t * (10.0 - 15.0 * t + 6.0 * t * t);
             let target = start.lerp_slerp(base_from_tool, s);
             self.step_to(&target)?;
+            self.cancelled(cancel)?;
         }
         for _ in 0..50 {
             self.step_to(base_from_tool)?;
@@ -517,7 +531,11 @@ impl Cell for SimCell {
         Ok(())
     }
 
-    fn guarded_move(&mut self, motion: &GuardedMove) -> Result<GuardedOutcome, CellError> {
+    fn guarded_move(
+        &mut self,
+        motion: &GuardedMove,
+        cancel: &CancelToken,
+    ) -> Result<GuardedOutcome, CellError> {
         self.check_speed(motion.speed)?;
         self.tare_sensor()?;
         let start = self.world()?.wrist_pose();
@@ -539,6 +557,7 @@ impl Cell for SimCell {
             );
             Self::check_workspace(&target)?;
             self.step_to(&target)?;
+            self.cancelled(cancel)?;
             let wrench = self.sensor_wrench()?;
             let hand = self.world()?.hand_pose();
             // The resisting force along the motion, in the base frame.
@@ -600,9 +619,7 @@ impl Cell for SimCell {
             let goal = Vector3::new(waypoint.x, waypoint.y, start.translation.z);
             loop {
                 if cancel.is_cancelled() {
-                    outcome = Some(PathOutcome::Cancelled {
-                        base_from_tool: self.world()?.hand_pose(),
-                    });
+                    outcome = Some(Err(CellError::Cancelled));
                     break 'path;
                 }
                 let to_goal = goal - wrist.translation.vector;
@@ -619,12 +636,12 @@ impl Cell for SimCell {
                 let depth = hand.translation.vector.dot(&tool_z) - reference;
                 let elapsed = self.now() - t0;
                 if let Some(reason) = fired(stop, depth, &wrench, elapsed) {
-                    outcome = Some(PathOutcome::Stopped {
+                    outcome = Some(Ok(PathOutcome::Stopped {
                         at_index: index,
                         base_from_tool: hand,
                         wrench,
                         reason,
-                    });
+                    }));
                     break 'path;
                 }
                 if reached {
@@ -638,13 +655,9 @@ impl Cell for SimCell {
         world.set_wrist_target(&hand);
         world.step();
         world.set_z_mode(ZMode::Stiff);
-        Ok(outcome.unwrap_or(PathOutcome::Completed {
+        outcome.unwrap_or(Ok(PathOutcome::Completed {
             base_from_tool: hand,
         }))
-    }
-
-    fn wrench(&mut self) -> Result<Wrench, CellError> {
-        self.sensor_wrench()
     }
 
     fn tool_pose(&mut self) -> Result<Isometry3<f64>, CellError> {

@@ -17,7 +17,7 @@ impl Span {
     /// A span from `start` to `end`; `end` is clamped to be at least `start`.
     ///
     /// ```
-    /// use sigmatask::syntax::Span;
+    /// use sigmatask::span::Span;
     /// let span = Span::new(3, 7);
     /// assert_eq!(span.len(), 4);
     /// assert_eq!(Span::new(5, 2).len(), 0);
@@ -42,7 +42,7 @@ impl Span {
     /// The smallest span that covers both.
     ///
     /// ```
-    /// use sigmatask::syntax::Span;
+    /// use sigmatask::span::Span;
     /// assert_eq!(Span::new(2, 4).to(Span::new(8, 9)), Span::new(2, 9));
     /// ```
     pub fn to(self, other: Span) -> Span {
@@ -57,7 +57,7 @@ impl Span {
     /// The 1-based line number of the span's start in `source`.
     ///
     /// ```
-    /// use sigmatask::syntax::Span;
+    /// use sigmatask::span::Span;
     /// assert_eq!(Span::new(6, 7).line_in("task\nab\ncd"), 2);
     /// ```
     pub fn line_in(&self, source: &str) -> usize {
