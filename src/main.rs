@@ -229,13 +229,13 @@ fn style() -> Style {
 
 const WIDTH: usize = 100;
 
-/// A task ready to run: its source, its checked form and its cell.
+/// A task ready to run: its checked form and its cell.
 struct Prepared {
     compiled: sigmatask::Compiled,
 }
 
 /// Reads, compiles and preflights a task; prints the diagnostics and
-/// returns `None` when it cannot run.
+/// returns the exit status when it cannot run.
 fn prepare(file: &Path, cell: Option<&Path>) -> Result<Prepared, ExitCode> {
     let source = std::fs::read_to_string(file).map_err(|error| {
         eprintln!("error: cannot read {}: {error}", file.display());

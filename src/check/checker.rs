@@ -523,13 +523,13 @@ impl Checker<'_> {
                 moving,
                 target,
                 options,
-            } => self.insert_pin(moving, target, options, span),
+            } => self.insert_pin(moving, target, options),
             StatementKind::InsertPins {
                 count,
                 moving,
                 target,
                 options,
-            } => self.insert_pins(count, moving, target, options, span),
+            } => self.insert_pins(count, moving, target, options),
             StatementKind::Release { part } => self.release(part),
             StatementKind::Task { .. }
             | StatementKind::Cell { .. }
@@ -863,7 +863,6 @@ impl Checker<'_> {
         &mut self,
         moving: (PartId, &ast::Ident),
         target: (PartId, &ast::Ident),
-        span: Span,
     ) -> bool {
         let (moving_id, moving_ident) = moving;
         let (target_id, target_ident) = target;
@@ -905,7 +904,6 @@ impl Checker<'_> {
         if self.beliefs[target_id] == Belief::None {
             self.needs_located(target_id, target_ident, "insert");
         }
-        let _ = span;
         true
     }
 
@@ -914,7 +912,6 @@ impl Checker<'_> {
         moving: &ast::FeatureRef,
         target: &ast::FeatureRef,
         options: &[ast::OptionArg],
-        span: Span,
     ) -> Option<StepKind> {
         let (search, rotate_bound, rotate_span) = self.search_options(options, false);
         if let Some(at) = rotate_span.filter(|_| rotate_bound.is_some()) {
@@ -925,7 +922,7 @@ impl Checker<'_> {
         let moving_feature = moving_id.and_then(|id| self.resolve_feature(id, &moving.feature));
         let target_feature = target_id.and_then(|id| self.resolve_feature(id, &target.feature));
         let (moving_id, target_id) = (moving_id?, target_id?);
-        if !self.insert_flow((moving_id, &moving.part), (target_id, &target.part), span) {
+        if !self.insert_flow((moving_id, &moving.part), (target_id, &target.part)) {
             return None;
         }
         let (mf, tf) = (moving_feature?, target_feature?);
@@ -1020,7 +1017,6 @@ impl Checker<'_> {
         moving: &ast::Ident,
         target: &ast::Ident,
         options: &[ast::OptionArg],
-        span: Span,
     ) -> Option<StepKind> {
         let pins = match units::count(count, 1, 4, "pins") {
             Ok(n) => Some(n),
@@ -1038,7 +1034,7 @@ impl Checker<'_> {
         let moving_id = self.resolve_part(moving);
         let target_id = self.resolve_part(target);
         let (moving_id, target_id) = (moving_id?, target_id?);
-        if !self.insert_flow((moving_id, moving), (target_id, target), span) {
+        if !self.insert_flow((moving_id, moving), (target_id, target)) {
             return None;
         }
         let pins = pins?;

@@ -110,7 +110,7 @@ impl Step {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Spiral {
-    /// Archimedean spiral from the mean, pitch = capture width.
+    /// Archimedean spiral from the mean, its arms `pitch` apart.
     Circular,
     /// Gap-free pattern following the level sets of the belief.
     Elliptical,
@@ -123,7 +123,8 @@ pub struct SearchOptions {
     pub spiral: Spiral,
     /// The search region covers the `coverage` σ mass of the belief.
     pub coverage_sigma: f64,
-    /// Path spacing (m); `None`: the cell's effective capture width.
+    /// Path spacing (m); `None`: the cell's `[search] spacing_ratio` × the
+    /// radial clearance.
     pub pitch: Option<f64>,
     /// Press force along the insertion axis (N).
     pub force: f64,

@@ -254,7 +254,7 @@ pub struct StepLog {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use nalgebra::{Isometry3, Matrix3, Vector3};
+    use nalgebra::{Isometry3, Matrix3};
     use rand::SeedableRng;
 
     #[test]
@@ -295,6 +295,5 @@ mod tests {
             log.approximations
         );
         assert!((back.cov_trans()[(0, 0)] / 1e-6 - 1.0).abs() < 0.1);
-        let _ = Vector3::<f64>::zeros();
     }
 }

@@ -397,7 +397,8 @@ impl Cell for SimCell {
 
     fn prepare(&mut self, parts: &[PartGeometry]) -> Result<(), CellError> {
         let settings = self.description.sim.clone();
-        let mut world = SimWorld::new(&settings, &park_pose());
+        let opening = self.description.gripper.max_opening_m;
+        let mut world = SimWorld::new(&settings, &park_pose(), opening);
         for (index, part) in parts.iter().enumerate() {
             let pose = self.placement(index, part);
             world.add_part(part, &pose, &settings);
@@ -675,7 +676,7 @@ impl Cell for SimCell {
         let world = self.world()?;
         world.unweld();
         world.drive_pads(-0.05, 40.0);
-        let target = width.min(world::MAX_OPENING);
+        let target = width.min(self.description.gripper.max_opening_m);
         for _ in 0..2000 {
             let world = self.world()?;
             if world.finger_width() >= target - 1e-4 {

@@ -28,6 +28,7 @@ const MIRROR_STIFFNESS: f64 = 1e6;
 const MIRROR_DAMPING: f64 = 400.0;
 const MIRROR_MAX_FORCE: f64 = 1000.0;
 /// The widest the pads open, inner face to inner face (m).
+#[cfg(test)]
 pub const MAX_OPENING: f64 = 0.085;
 /// The z stiffness of the wrist in free motion and guarded moves (N/m).
 const Z_STIFFNESS: f64 = 50_000.0;
@@ -88,8 +89,8 @@ fn surface(builder: ColliderBuilder, friction: f64) -> ColliderBuilder {
 
 impl SimWorld {
     /// An empty cell: the table (top at z = 0) and the hand parked at
-    /// `tool` with its pads open.
-    pub fn new(settings: &SimDescription, tool: &Isometry3<f64>) -> SimWorld {
+    /// `tool` with its pads open to `max_opening` (m), the gripper's stroke.
+    pub fn new(settings: &SimDescription, tool: &Isometry3<f64>, max_opening: f64) -> SimWorld {
         let mut physics = PhysicsWorld::new();
         physics.gravity = Vector::new(0.0, 0.0, -9.81);
         let p = &mut physics.integration_parameters;
@@ -155,7 +156,7 @@ impl SimWorld {
         let mut pads = [hand; 2];
         let mut pad_joints = Vec::new();
         for (i, side) in [-1.0f64, 1.0].into_iter().enumerate() {
-            let offset = side * (MAX_OPENING / 2.0 + PAD_HALF[0]);
+            let offset = side * (max_opening / 2.0 + PAD_HALF[0]);
             let start = tool_pose * Pose::from_translation(Vector::new(offset, 0.0, 0.0));
             let pad = physics.bodies.insert(
                 RigidBodyBuilder::dynamic()
@@ -178,7 +179,7 @@ impl SimWorld {
             let joint = PrismaticJointBuilder::new(Vector::X * side)
                 .local_anchor1(Vector::ZERO)
                 .local_anchor2(Vector::new(0.0, 0.0, 0.0))
-                .limits([PAD_HALF[0], MAX_OPENING / 2.0 + PAD_HALF[0]])
+                .limits([PAD_HALF[0], max_opening / 2.0 + PAD_HALF[0]])
                 .contacts_enabled(false)
                 .build();
             let mut joint: GenericJoint = joint.into();
@@ -716,7 +717,7 @@ mod tests {
     fn squeeze(yaw0: f64, offset: f64) -> (Isometry3<f64>, f64, Isometry3<f64>) {
         let s = settings();
         let tool = top_grasp(Vector3::new(0.5, 0.0, 0.03), 0.0);
-        let mut world = SimWorld::new(&s, &tool);
+        let mut world = SimWorld::new(&s, &tool, MAX_OPENING);
         let start = Isometry3::new(
             Vector3::new(0.5 + offset, 0.0, 0.055),
             Vector3::z() * yaw0.to_radians(),
@@ -793,7 +794,7 @@ mod tests {
         let tip = 0.14;
         let obj2_pose = Isometry3::translation(0.5 + offset, 0.0, tip + 0.001 + 0.055);
         let tool = top_grasp(obj2_pose.translation.vector - Vector3::z() * 0.025, 0.0);
-        let mut world = SimWorld::new(&s, &tool);
+        let mut world = SimWorld::new(&s, &tool, MAX_OPENING);
         world.add_part(
             &pinned_block(),
             &Isometry3::translation(0.5, 0.0, 0.055),
@@ -837,7 +838,7 @@ mod tests {
         let s = settings();
         let box_pose = Isometry3::translation(0.5, 0.0, 0.0551);
         let tool = top_grasp(box_pose.translation.vector, 0.0);
-        let mut world = SimWorld::new(&s, &tool);
+        let mut world = SimWorld::new(&s, &tool, MAX_OPENING);
         world.add_part(&block("b", false), &box_pose, &s);
         world.weld("b");
         world.set_z_mode(ZMode::Press(5.0));
@@ -866,7 +867,7 @@ mod tests {
     fn the_sensor_reads_a_held_weight() {
         let s = settings();
         let tool = top_grasp(Vector3::new(0.5, 0.0, 0.3), 0.0);
-        let mut world = SimWorld::new(&s, &tool);
+        let mut world = SimWorld::new(&s, &tool, MAX_OPENING);
         let part = block("w", false);
         world.add_part(&part, &Isometry3::translation(0.5, 0.0, 0.3), &s);
         world.weld("w");
@@ -896,7 +897,7 @@ mod tests {
                 ..settings()
             };
             let tool = top_grasp(Vector3::new(0.5, 0.0, 0.3), 0.0);
-            let mut world = SimWorld::new(&s, &tool);
+            let mut world = SimWorld::new(&s, &tool, MAX_OPENING);
             world.add_part(
                 &block("w", false),
                 &Isometry3::translation(0.5 + offset.x, offset.y, 0.3),
