@@ -97,7 +97,7 @@ impl Run {
     /// for a held part): particles are fitted by their moments.
     pub fn gaussian(&self, part: &str) -> Option<PoseGaussian> {
         self.beliefs
-            .gaussian(part, &belief::FitConfig::default())
+            .gaussian(part, &belief::FitConfig::default(), None)
             .map(|(_, g)| g)
     }
 }
@@ -114,24 +114,27 @@ pub enum RunError {
 }
 
 impl Compiled {
+    /// Every diagnostic of the task, then one for each step this build
+    /// cannot run ([`exec::preflight`]): the task runs when none is an
+    /// error.
+    pub fn preflight(&self) -> Vec<Diagnostic> {
+        let mut diagnostics = self.diagnostics.clone();
+        if let Some(task) = &self.task {
+            diagnostics.extend(exec::preflight(task));
+        }
+        diagnostics
+    }
+
     /// Runs the checked task against `cell` with the description it was
     /// checked against. Nothing moves unless the task checked and every
     /// step can run in this build (the preflight is part of the run); the
     /// result holds the trace and every part's final belief.
     pub fn run(&self, cell: &mut dyn Cell, config: &ExecConfig) -> Result<Run, RunError> {
-        let mut refused: Vec<Diagnostic> = self
-            .diagnostics
-            .iter()
-            .filter(|d| d.is_error())
-            .cloned()
-            .collect();
-        let Some(task) = self.task.as_ref() else {
-            return Err(RunError::Refused(refused));
+        let diagnostics = self.preflight();
+        let task = match &self.task {
+            Some(task) if !diagnostics.iter().any(Diagnostic::is_error) => task,
+            _ => return Err(RunError::Refused(diagnostics)),
         };
-        refused.extend(exec::preflight(task));
-        if !refused.is_empty() {
-            return Err(RunError::Refused(refused));
-        }
         let (trace, beliefs) = exec::execute(task, &self.cell, cell, config)?;
         Ok(Run { trace, beliefs })
     }

@@ -229,53 +229,57 @@ fn style() -> Style {
 
 const WIDTH: usize = 100;
 
-/// A task ready to run: its checked form and its cell.
-struct Prepared {
-    compiled: sigmatask::Compiled,
-}
-
 /// Reads, compiles and preflights a task; prints the diagnostics and
 /// returns the exit status when it cannot run.
-fn prepare(file: &Path, cell: Option<&Path>) -> Result<Prepared, ExitCode> {
+fn prepare(file: &Path, cell: Option<&Path>) -> Result<sigmatask::Compiled, ExitCode> {
     let source = std::fs::read_to_string(file).map_err(|error| {
         eprintln!("error: cannot read {}: {error}", file.display());
         ExitCode::from(2)
     })?;
     let compiled = sigmatask::compile_in(&source, Some(file), cell);
-    let mut diagnostics: Vec<Diagnostic> = compiled.diagnostics.clone();
-    if let Some(task) = &compiled.task {
-        diagnostics.extend(sigmatask::exec::preflight(task));
-    }
+    refuse_unrunnable(&compiled, &file.display().to_string(), &source, None)?;
+    Ok(compiled)
+}
+
+/// Prints the diagnostics of a task that cannot run (it has errors, or
+/// steps this build cannot run), under `header` when given, and returns
+/// exit status 2 for it.
+fn refuse_unrunnable(
+    compiled: &sigmatask::Compiled,
+    shown: &str,
+    source: &str,
+    header: Option<&str>,
+) -> Result<(), ExitCode> {
+    let diagnostics = compiled.preflight();
     if diagnostics.iter().any(Diagnostic::is_error) {
+        if let Some(header) = header {
+            outln!("{header}");
+        }
         out!(
             "{}",
-            diagnostic::render(
-                &diagnostics,
-                &file.display().to_string(),
-                &source,
-                style(),
-                WIDTH
-            )
+            diagnostic::render(&diagnostics, shown, source, style(), WIDTH)
         );
         return Err(ExitCode::from(2));
     }
-    Ok(Prepared { compiled })
+    Ok(())
 }
 
-fn run_once(prepared: &Prepared, seed: u64, cancel: &CancelToken) -> Result<Trace, String> {
-    let task = prepared
-        .compiled
-        .task
-        .as_ref()
-        .ok_or("the task did not check")?;
-    let mut cell =
-        sigmatask::cell::open(&prepared.compiled.cell, seed).map_err(|e| e.to_string())?;
+/// One run of a checked task in a cell opened from its description with
+/// `seed`.
+fn run_once(
+    compiled: &sigmatask::Compiled,
+    seed: u64,
+    cancel: &CancelToken,
+) -> Result<Trace, String> {
+    let mut cell = sigmatask::cell::open(&compiled.cell, seed).map_err(|e| e.to_string())?;
     let config = ExecConfig {
         seed,
         cancel: cancel.clone(),
         ..ExecConfig::default()
     };
-    sigmatask::exec::run(task, &prepared.compiled.cell, &mut cell, &config)
+    compiled
+        .run(&mut cell, &config)
+        .map(|done| done.trace)
         .map_err(|e| e.to_string())
 }
 
@@ -396,7 +400,7 @@ fn test(paths: &[PathBuf], runs: u64, seed: u64, cancel: &CancelToken) -> ExitCo
                 continue;
             }
         };
-        let Some(task) = prepared.compiled.task.as_ref() else {
+        let Some(task) = prepared.task.as_ref() else {
             continue;
         };
         if task.expectations.is_empty() {
@@ -517,19 +521,11 @@ fn campaign(args: &CampaignArgs<'_>) -> ExitCode {
     let mut prepared = Vec::new();
     for variant in &variants {
         let compiled = sigmatask::compile_in(&variant.source, Some(args.file), args.cell);
-        let mut diagnostics = compiled.diagnostics.clone();
-        if let Some(task) = &compiled.task {
-            diagnostics.extend(sigmatask::exec::preflight(task));
+        let header = format!("variant {}:", variant.name);
+        if let Err(code) = refuse_unrunnable(&compiled, &shown, &variant.source, Some(&header)) {
+            return code;
         }
-        if diagnostics.iter().any(Diagnostic::is_error) {
-            outln!("variant {}:", variant.name);
-            out!(
-                "{}",
-                diagnostic::render(&diagnostics, &shown, &variant.source, style(), WIDTH)
-            );
-            return ExitCode::from(2);
-        }
-        prepared.push((variant.name.clone(), Prepared { compiled }));
+        prepared.push((variant.name.clone(), compiled));
     }
     let jobs: Vec<(usize, u64)> = (0..prepared.len())
         .flat_map(|v| (0..args.trials.max(1)).map(move |i| (v, i)))

@@ -345,12 +345,11 @@ fn setup(
         .get(&moving.name)
         .cloned()
         .ok_or_else(|| no_belief(&moving.name))?;
+    // The held belief stays as it is (its particles are drawn below).
     let (_, held_gaussian) = ctx
         .store
-        .as_gaussian(&moving.name, &fit, &mut out.log)
+        .gaussian(&moving.name, &fit, Some(&mut out.log))
         .ok_or_else(|| no_belief(&moving.name))?;
-    // `as_gaussian` may have replaced particles by their fit; keep them.
-    ctx.store.set(&moving.name, held.clone());
     let (_, base_from_target) = ctx
         .store
         .as_gaussian(&target.name, &fit, &mut out.log)
@@ -385,9 +384,8 @@ struct Plan {
     /// The turns' pivot and the target feature's axis (base frame).
     goal: Point3<f64>,
     axis: Vector3<f64>,
-    /// The tool's orientation with the held feature aligned.
-    rotation: UnitQuaternion<f64>,
-    /// The tool now, above the first contact, and at it.
+    /// The tool now, and at the first contact (its orientation aligns the
+    /// held feature with the target's).
     tool: Isometry3<f64>,
     contact_tool: Isometry3<f64>,
     /// How far above the contact the approach starts (m).
@@ -668,7 +666,6 @@ fn plan(
         capture,
         goal,
         axis,
-        rotation,
         tool,
         contact_tool,
         gap,
@@ -704,11 +701,11 @@ fn approach(ctx: &mut Context<'_>, s: &Setup, plan: &Plan) -> Result<Isometry3<f
             contact_tool.translation.y,
             travel_z,
         ),
-        plan.rotation,
+        contact_tool.rotation,
     );
     let start = Isometry3::from_parts(
         Translation3::from(contact_tool.translation.vector + plan.axis * plan.gap),
-        plan.rotation,
+        contact_tool.rotation,
     );
     let first_turn = -plan.turns.turns[0];
     for pose in [

@@ -334,10 +334,8 @@ pub fn execute(
     };
     let parts = ctx.geometry.clone();
     let prepared = ctx.cell(|c, _| c.prepare(&parts));
-    let mut failed = None;
     if let Err(stop) = prepared {
         let outcome = stop_outcome(stop)?;
-        failed = Some(outcome.clone());
         steps_run.push(StepRecord {
             index: 0,
             label: None,
@@ -356,7 +354,7 @@ pub fn execute(
         });
     }
     for (index, step) in task.steps.iter().enumerate() {
-        if failed.is_some() {
+        if steps_run.last().is_some_and(|s| !s.outcome.is_ok()) {
             break;
         }
         let cell_start = ctx.now();
@@ -408,9 +406,6 @@ pub fn execute(
             })
             .collect();
         let compute = (wall_start.elapsed().as_secs_f64() - ctx.cell_wall).max(0.0);
-        if !done.outcome.is_ok() {
-            failed = Some(done.outcome.clone());
-        }
         steps_run.push(StepRecord {
             index,
             label: step.label.clone(),
@@ -429,6 +424,7 @@ pub fn execute(
         });
     }
     let expectations = expect::evaluate(task, &steps_run);
+    let failed = steps_run.last().map(|s| &s.outcome).filter(|o| !o.is_ok());
     let outcome = if let Some(failed) = failed {
         match failed {
             StepOutcome::Cancelled => RunOutcome::Cancelled,

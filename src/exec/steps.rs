@@ -61,7 +61,6 @@ pub(super) fn locate(
         _ => None,
     });
     let observation = ctx.cell(|c, _| c.observe(camera, &geometry, hint.as_ref()))?;
-    let mut cloud_note: Option<PointCloudRecord> = None;
     let camera_from_part = match observation {
         Observation::Pose {
             camera_from_part,
@@ -111,7 +110,7 @@ pub(super) fn locate(
             });
             match estimate {
                 Ok((fit, belief)) => {
-                    cloud_note = Some(PointCloudRecord {
+                    out.record.point_cloud = Some(PointCloudRecord {
                         points: points_in_camera.len(),
                         rms_m: fit.rms,
                         iterations: fit.iterations,
@@ -139,7 +138,7 @@ pub(super) fn locate(
         "{name}: first-order propagation through the camera pose; dropped rotation–translation correlation up to {:.2}",
         dropped.max_correlation
     ));
-    if cloud_note.is_none() {
+    if out.record.point_cloud.is_none() {
         out.log.approximations.push(format!(
             "{name}: the camera reported a pose with covariance; samples={samples} are for point clouds and were not drawn"
         ));
@@ -162,7 +161,6 @@ pub(super) fn locate(
     out.record.camera_contribution = Some(sigmas(&only_camera));
     out.record.hand_eye_contribution = Some(sigmas(&only_hand_eye));
     out.record.dropped_max_correlation = Some(dropped.max_correlation);
-    out.record.point_cloud = cloud_note;
     ctx.store.set(
         &name,
         PartBelief {

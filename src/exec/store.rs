@@ -147,13 +147,27 @@ impl BeliefStore {
         self.beliefs.get(part)
     }
 
-    /// The belief about a part as a Gaussian (particles fitted, the store
-    /// unchanged), with the frame it is in.
-    pub fn gaussian(&self, part: &str, fit: &FitConfig) -> Option<(Frame, PoseGaussian)> {
+    /// The belief about a part as a Gaussian, with the frame it is in, the
+    /// store unchanged: particles are fitted, and the fit is written to
+    /// `log` when one is given.
+    pub fn gaussian(
+        &self,
+        part: &str,
+        fit: &FitConfig,
+        log: Option<&mut StepLog>,
+    ) -> Option<(Frame, PoseGaussian)> {
         let belief = self.beliefs.get(part)?;
         match &belief.representation {
             Representation::Gaussian(g) => Some((belief.frame, g.clone())),
-            Representation::Particles(p) => Some((belief.frame, p.fit(fit).ok()?.single)),
+            Representation::Particles(p) => {
+                let report = p.fit(fit).ok()?;
+                if let Some(log) = log {
+                    log.conversions
+                        .push(format!("{part}: {} particles -> Gaussian", p.len()));
+                    note_fit(part, &report, log);
+                }
+                Some((belief.frame, report.single))
+            }
         }
     }
 
@@ -175,21 +189,14 @@ impl BeliefStore {
         fit: &FitConfig,
         log: &mut StepLog,
     ) -> Option<(Frame, PoseGaussian)> {
+        let (frame, gaussian) = self.gaussian(part, fit, Some(log))?;
         let belief = self.beliefs.get_mut(part)?;
-        match &belief.representation {
-            Representation::Gaussian(g) => Some((belief.frame, g.clone())),
-            Representation::Particles(p) => {
-                let report = p.fit(fit).ok()?;
-                log.conversions
-                    .push(format!("{part}: {} particles -> Gaussian", p.len()));
-                note_fit(part, &report, log);
-                let gaussian = report.single.clone();
-                belief.representation = Representation::Gaussian(gaussian.clone());
-                // Per-particle camera draws mean nothing for the fit.
-                belief.link = None;
-                Some((belief.frame, gaussian))
-            }
+        if matches!(belief.representation, Representation::Particles(_)) {
+            belief.representation = Representation::Gaussian(gaussian.clone());
+            // Per-particle camera draws mean nothing for the fit.
+            belief.link = None;
         }
+        Some((frame, gaussian))
     }
 
     /// The belief as `n` particles, sampling a Gaussian when needed.

@@ -106,11 +106,16 @@ pub(super) fn touch(
 
     ctx.cell(|c, _| c.deploy_probe(true))?;
     let mut session = TouchSession::new(prior.clone(), setting, touches);
-    // A fault or a cancel mid-touch: the probe stowed if the cell still
-    // can, the touches so far in the trace.
+    // A fault or a cancel mid-touch: the touches so far stay in the trace,
+    // and the probe is stowed if the cell still can (past the token: the
+    // probe retracts, the arm does not move); a failure to stow is logged.
     let touched = touch_all(ctx, &mut session, &tool_at, safe_z, free, speed, out);
     if let Err(stop) = touched {
-        let _ = ctx.cell.deploy_probe(false);
+        if let Err(error) = ctx.cell.deploy_probe(false) {
+            out.log.approximations.push(format!(
+                "the probe could not be stowed after the stop: {error}"
+            ));
+        }
         return Err(stop);
     }
     ctx.cell(|c, _| c.deploy_probe(false))?;

@@ -158,10 +158,12 @@ impl SearchRegion {
     /// centre keeps any two hypotheses less than d + r apart, so a drop is
     /// the hole, not the end slipping off the face.
     pub fn fit(draws: &OffsetDraws, k: f64, carry: &FaceCarry) -> SearchRegion {
-        let (mean, cov) = draws.moments();
         let (region, fallback) = match coverage_region(&draws.offsets, k) {
             Ok(region) => (region, None),
-            Err(error) => (Ellipse::sigma(mean, &cov, k), Some(error.to_string())),
+            Err(error) => {
+                let (mean, cov) = draws.moments();
+                (Ellipse::sigma(mean, &cov, k), Some(error.to_string()))
+            }
         };
         let admissible = (carry.edge + Vector2::repeat(carry.end_radius)) / 2.0;
         let along = |angle: f64| {
