@@ -2,6 +2,8 @@
 //! features' geometry to what the search does. Knows no cell and no
 //! executor; `exec::insert` runs what these plan.
 //!
+//! - [`contact_pose`]: the tool pose that puts the held feature on the
+//!   target's axis, at the means.
 //! - [`offset_draws`]: where the held feature lies relative to the
 //!   target's, per joint draw of the held belief, the robot's error and the
 //!   target's belief (exact in distribution).
@@ -68,6 +70,65 @@ pub struct PairPoints {
     pub moving: Vector3<f64>,
     /// The target feature's end (target's frame, m).
     pub target: Vector3<f64>,
+}
+
+/// Where an insertion brings the tool: the contact pose that puts the held
+/// feature on the target feature's axis, at the beliefs' means.
+#[derive(Debug, Clone, Copy)]
+pub struct ContactPose {
+    /// The target feature's outward axis (base frame).
+    pub axis: Vector3<f64>,
+    /// The target feature's end: where the held feature goes, and the pivot
+    /// of a rotation search (base frame).
+    pub goal: Point3<f64>,
+    /// The tool at contact, turned so that the held feature's opening faces
+    /// the target's (and, with two pairs, the line of the held features
+    /// lies over the target's).
+    pub contact_tool: Isometry3<f64>,
+}
+
+/// The contact pose for the tool now at `tool`, the held part at
+/// `base_from_held` and the target at `base_from_target` (means), the held
+/// feature's end opening along the held part's `moving_out` z and the
+/// target's along its `target_out` z.
+pub fn contact_pose(
+    tool: &Isometry3<f64>,
+    base_from_held: &Isometry3<f64>,
+    base_from_target: &Isometry3<f64>,
+    first: &PairPoints,
+    second: Option<&PairPoints>,
+    (moving_out, target_out): (f64, f64),
+) -> ContactPose {
+    let axis = base_from_target.rotation * (Vector3::z() * target_out);
+    let opening = base_from_held.rotation * (Vector3::z() * moving_out);
+    let align = turning(&opening, &(-axis));
+    // With two pairs, also turn about the axis so that the line between the
+    // held features lies over the line between the target's.
+    let align = match second {
+        Some(second) => {
+            let flat = |v: Vector3<f64>| v - axis * axis.dot(&v);
+            let held_line =
+                flat(align * (base_from_held.rotation * (second.moving - first.moving)));
+            let target_line = flat(base_from_target.rotation * (second.target - first.target));
+            let angle = axis
+                .dot(&held_line.cross(&target_line))
+                .atan2(held_line.dot(&target_line));
+            UnitQuaternion::from_axis_angle(&Unit::new_normalize(axis), angle) * align
+        }
+        None => align,
+    };
+    let point_now = base_from_held * Point3::from(first.moving);
+    let point_turned =
+        tool.translation.vector + align * (point_now.coords - tool.translation.vector);
+    let goal = base_from_target * Point3::from(first.target);
+    ContactPose {
+        axis,
+        goal,
+        contact_tool: Isometry3::from_parts(
+            Translation3::from(tool.translation.vector + (goal.coords - point_turned)),
+            align * tool.rotation,
+        ),
+    }
 }
 
 /// The draws of an insertion's relative belief, one per joint draw.
@@ -459,6 +520,49 @@ mod tests {
             .map(|i| f(a + i as f64 * h) * if i % 2 == 1 { 4.0 } else { 2.0 })
             .sum();
         (f(a) + f(b) + inner) * h / 3.0
+    }
+
+    #[test]
+    fn the_contact_pose_puts_the_held_features_on_the_targets() {
+        use super::{PairPoints, contact_pose};
+        use nalgebra::{Isometry3, Point3, Vector3};
+        // A held part tilted and turned in a tool off to the side; a target
+        // turned 0.3 rad with two pins 24 mm apart, pointing up; the held
+        // part's holes open downwards.
+        let tool = Isometry3::new(Vector3::new(0.4, 0.2, 0.3), Vector3::new(3.0, 0.1, 0.0));
+        let gripper_from_held = Isometry3::new(
+            Vector3::new(0.0, 0.001, 0.03),
+            Vector3::new(0.02, -0.01, 0.4),
+        );
+        let base_from_held = tool * gripper_from_held;
+        let target = Isometry3::new(Vector3::new(0.5, -0.08, 0.055), Vector3::z() * 0.3);
+        let first = PairPoints {
+            moving: Vector3::new(0.0, -0.012, -0.055),
+            target: Vector3::new(0.0, -0.012, 0.085),
+        };
+        let second = PairPoints {
+            moving: Vector3::new(0.0, 0.012, -0.055),
+            target: Vector3::new(0.0, 0.012, 0.085),
+        };
+        let c = contact_pose(
+            &tool,
+            &base_from_held,
+            &target,
+            &first,
+            Some(&second),
+            (-1.0, 1.0),
+        );
+        let held_at_contact = c.contact_tool * gripper_from_held;
+        // The first held feature on the first target's end.
+        let p1 = held_at_contact * Point3::from(first.moving);
+        assert!((p1 - c.goal).norm() < 1e-12, "{}", (p1 - c.goal).norm());
+        // The opening faces down the target's axis.
+        let opening = held_at_contact.rotation * -Vector3::z();
+        assert!((opening + c.axis).norm() < 1e-12);
+        // And the second held feature on the second target's end.
+        let p2 = held_at_contact * Point3::from(second.moving);
+        let t2 = target * Point3::from(second.target);
+        assert!((p2 - t2).norm() < 1e-9, "{}", (p2 - t2).norm());
     }
 
     #[test]

@@ -1,0 +1,382 @@
+//! The insertion's plan in the executor: the contact pose and the draws of
+//! the relative belief (from the store, the robot's error and the cell's
+//! description), the second pin's plan, the region and the pattern, and the
+//! trace's record of them. The planning itself is `plan::insert`'s.
+
+use super::{APPROACH_GAP, APPROACH_SPEED, OFFSET_SAMPLES, Setup};
+use crate::check::{Insert, Spiral};
+use crate::exec::store::{CameraLink, through_camera};
+use crate::exec::{Context, ExecError, Step};
+use crate::plan::insert::{
+    ContactPose, FaceCarry, OffsetDraws, PairPoints, RotationPlan, SearchRegion, SecondPair,
+    SecondPin, contact_pose, offset_draws, plan_second_pin,
+};
+use crate::record::{
+    InsertRecord, PatternRecord, PoseRecord, Refusal, RegionRecord, SecondPinRecord,
+};
+use crate::search::pattern::Coverage;
+use crate::search::pattern::lower_bound_length;
+use crate::search::{Ellipse, Pattern};
+use nalgebra::{Isometry3, Matrix2, Point3, Vector2, Vector3};
+
+/// The plan of the motion and the search.
+pub(super) struct Plan {
+    pub(super) draws: OffsetDraws,
+    pub(super) height_sigma: f64,
+    pub(super) turns: RotationPlan,
+    pub(super) region: Ellipse,
+    pub(super) pattern: Pattern,
+    /// The pattern's spacing and the effective capture width (m).
+    pub(super) w: f64,
+    pub(super) capture: f64,
+    /// The turns' pivot and the target feature's axis (base frame).
+    pub(super) goal: Point3<f64>,
+    pub(super) axis: Vector3<f64>,
+    /// The tool now, and at the first contact (its orientation aligns the
+    /// held feature with the target's).
+    pub(super) tool: Isometry3<f64>,
+    pub(super) contact_tool: Isometry3<f64>,
+    /// How far above the contact the approach starts (m).
+    pub(super) gap: f64,
+    /// How far off its mate the second feature may be at a turn and still
+    /// go in (m).
+    pub(super) second_reach: f64,
+}
+
+/// Plans the insertion at the beliefs' means, samples its relative belief
+/// at the planned contact pose and fits the region and the pattern; a
+/// refusal of the second pin's plan ends it before anything moves.
+pub(super) fn plan(
+    ctx: &mut Context<'_>,
+    insert: &Insert,
+    s: &Setup,
+    tool: Isometry3<f64>,
+    out: &mut Step<InsertRecord>,
+) -> Result<Result<Plan, Refusal>, ExecError> {
+    let held_mean = tool * s.held_gaussian.mean();
+    let first = PairPoints {
+        moving: s.moving_point,
+        target: s.target_point,
+    };
+    let ContactPose {
+        axis,
+        goal,
+        contact_tool,
+    } = contact_pose(
+        &tool,
+        &held_mean,
+        s.base_from_target.mean(),
+        &first,
+        s.second.as_ref(),
+        (s.moving_out, s.target_out),
+    );
+    let draws = relative_draws(ctx, s, &first, &contact_tool, out)?;
+    let truth = Truth::at(ctx, s, &contact_tool);
+    let w = insert
+        .search
+        .pitch
+        .unwrap_or(ctx.description.search.spacing_ratio * s.clearance)
+        .max(1e-5);
+    let (turns, second_pin) = match second_pair(insert, s, &draws, w, &truth, out) {
+        Ok(planned) => planned,
+        Err(reason) => return Ok(Err(reason)),
+    };
+    out.record.second_pin = second_pin;
+    let relative_yaw = {
+        let r = (s.base_from_target.mean().rotation.inverse() * held_mean.rotation)
+            .to_rotation_matrix();
+        r[(1, 0)].atan2(r[(0, 0)])
+    };
+    let capture = (ctx.description.search.capture_ratio * s.clearance).max(1e-5);
+    let moments = draws.moments();
+    let (region, pattern, coverage) =
+        region_and_pattern(insert, s, &draws, moments, relative_yaw, (w, capture), out);
+    out.record.contact_tool = Some(PoseRecord::from(&contact_tool));
+    if let Some(q) = truth.offset {
+        let (mean, cov) = moments;
+        let d = q - mean;
+        out.record.true_offset_m = Some([q.x, q.y]);
+        out.record.true_offset_nees = cov.try_inverse().map(|inv| (d.transpose() * inv * d)[0]);
+    }
+    let height_sigma = draws.height_sigma();
+    let plan = Plan {
+        draws,
+        height_sigma,
+        turns,
+        region,
+        pattern,
+        w,
+        capture,
+        goal,
+        axis,
+        tool,
+        contact_tool,
+        gap: APPROACH_GAP + 3.0 * height_sigma,
+        // How far off its mate the second feature may be at a turn and
+        // still go in: the first may sit anywhere within the clearance c of
+        // its own mate, so both go in where two discs of radius c, `m`
+        // apart, overlap. Taken as caught while that lens's narrowest
+        // width, 2c − m, is at least half the pattern's spacing (in the
+        // sim, at c = w = 0.5 mm: arcs of 0.61 and 0.67 mm went in at the
+        // first turn, one of 0.89 mm did not;
+        // `tasks/double_pin_rotation.task`, 40 seeds).
+        second_reach: (2.0 * s.clearance - w / 2.0).max(w / 2.0),
+    };
+    if plan.turns.turns.len() > 1 {
+        rotation_search_times(insert, &plan, &coverage, out);
+    }
+    Ok(Ok(plan))
+}
+
+/// The relative belief's draws at the planned contact pose (the gap
+/// closed): each from a draw of the robot's error, of the held belief and
+/// of the target's, the target drawn through the camera the held
+/// particles were drawn with when both share it.
+fn relative_draws(
+    ctx: &mut Context<'_>,
+    s: &Setup,
+    first: &PairPoints,
+    contact_tool: &Isometry3<f64>,
+    out: &mut Step<InsertRecord>,
+) -> Result<OffsetDraws, ExecError> {
+    let base_from_gripper = ctx.tool_belief(contact_tool)?;
+    let n = OFFSET_SAMPLES;
+    let tools = base_from_gripper.sample(n, &mut ctx.rng);
+    let (parts, cameras) = s.held.draws(n, &mut ctx.rng);
+    let target_link = ctx.store.get(&s.target.name).and_then(|b| b.link.clone());
+    let (moving_name, target_name) = (&s.moving.name, &s.target.name);
+    let targets: Vec<Isometry3<f64>> = match (&cameras, target_link) {
+        (
+            Some(held_camera),
+            Some(CameraLink::Located {
+                camera,
+                camera_from_part,
+            }),
+        ) if held_camera.camera == camera => {
+            out.log.approximations.push(format!(
+                "{moving_name} and {target_name}: drawn jointly through `{camera}`, whose pose error they share"
+            ));
+            through_camera(
+                &held_camera.base_from_camera,
+                &camera_from_part,
+                &mut ctx.rng,
+            )
+        }
+        _ => {
+            out.log.approximations.push(format!(
+                "{moving_name} and {target_name}: their beliefs are taken as independent"
+            ));
+            s.base_from_target.sample(n, &mut ctx.rng).poses().to_vec()
+        }
+    };
+    Ok(offset_draws(
+        tools.poses(),
+        &parts,
+        &targets,
+        first,
+        s.second.as_ref(),
+        s.target_out,
+    ))
+}
+
+/// For the trace only: where the held features truly are relative to the
+/// target's at the planned contact pose, when the cell knows (estimators
+/// never see it). The held part rides in the hand, which goes where it is
+/// sent.
+struct Truth {
+    /// The first held feature's offset from its mate (target plane, m).
+    offset: Option<Vector2<f64>>,
+    /// The second's misalignment once the first is aligned (m).
+    misalignment: Option<[f64; 2]>,
+}
+
+impl Truth {
+    fn at(ctx: &Context<'_>, s: &Setup, contact_tool: &Isometry3<f64>) -> Truth {
+        let truly = |point: &Vector3<f64>| {
+            let t = ctx.truth()?;
+            let held = t.part_in_gripper(&s.moving.name)?;
+            let b = t.part_in_base(&s.target.name)?;
+            Some(b.inverse() * ((contact_tool * held) * Point3::from(*point)))
+        };
+        let first = truly(&s.moving_point);
+        let misalignment = s.second.as_ref().and_then(|second| {
+            let (q1, q2) = (first?, truly(&second.moving)?);
+            let (d1, d2) = (q1.coords - s.target_point, q2.coords - second.target);
+            Some([d2.x - d1.x, d2.y - d1.y])
+        });
+        Truth {
+            offset: first.map(|q| Vector2::new(q.x - s.target_point.x, q.y - s.target_point.y)),
+            misalignment,
+        }
+    }
+}
+
+/// With two pairs, the pattern searches for the first; the second must
+/// then be within its clearance of its hole over ±kσ of the rotation belief
+/// about the first's axis, or the pattern is repeated at turns. One turn of
+/// 0 and no record with one pair.
+fn second_pair(
+    insert: &Insert,
+    s: &Setup,
+    draws: &OffsetDraws,
+    w: f64,
+    truth: &Truth,
+    out: &mut Step<InsertRecord>,
+) -> Result<(RotationPlan, Option<SecondPinRecord>), Refusal> {
+    let Some(second) = &s.second else {
+        return Ok((RotationPlan::none(), None));
+    };
+    let geometry = SecondPair {
+        line: (second.target - s.target_point).xy(),
+        target_out: s.target_out,
+        clearance: s.clearance,
+        spacing: w,
+        k: insert.rotate_bound_sigma,
+    };
+    match plan_second_pin(&draws.misalignments, &geometry, &s.target.name) {
+        SecondPin::Refused { mut record, reason } => {
+            record.true_misalignment_m = truth.misalignment;
+            out.record.second_pin = Some(record);
+            Err(reason)
+        }
+        SecondPin::Planned {
+            turns,
+            mut record,
+            note,
+        } => {
+            record.true_misalignment_m = truth.misalignment;
+            out.log.approximations.push(note);
+            Ok((turns, Some(record)))
+        }
+    }
+}
+
+/// The region (cut to where the held face carries the other end) and the
+/// pattern in it, with their record and the log of what was cut or fell
+/// back.
+fn region_and_pattern(
+    insert: &Insert,
+    s: &Setup,
+    draws: &OffsetDraws,
+    (mean, cov): (Vector2<f64>, Matrix2<f64>),
+    relative_yaw: f64,
+    (w, capture): (f64, f64),
+    out: &mut Step<InsertRecord>,
+) -> (Ellipse, Pattern, Coverage) {
+    let options = &insert.search;
+    let k = options.coverage_sigma;
+    let moving_half = s.moving.size.xy() / 2.0;
+    let carry = FaceCarry {
+        edge: Vector2::new(
+            moving_half.x - s.moving_feature.position.x.abs(),
+            moving_half.y - s.moving_feature.position.y.abs(),
+        ),
+        end_radius: s.target_feature.radius.min(s.moving_feature.radius),
+        relative_yaw,
+    };
+    let fitted = SearchRegion::fit(draws, k, &carry);
+    if let Some(error) = &fitted.fallback {
+        out.log.approximations.push(format!(
+            "the enclosing ellipse could not be fitted ({error}); the {k}σ ellipse of the samples' Gaussian is searched"
+        ));
+    }
+    let region = fitted.ellipse;
+    if fitted.scale < 1.0 {
+        out.log.approximations.push(format!(
+            "the search region is cut to {:.1} × {:.1} mm, where {}'s face still carries {}'s end: {:.1}σ of the belief is searched, not {k}σ",
+            2.0 * region.major * 1e3,
+            2.0 * region.minor * 1e3,
+            s.moving.name,
+            s.target.name,
+            k * fitted.scale
+        ));
+    }
+    let pattern = match options.spiral {
+        Spiral::Circular => Pattern::circular(region, w),
+        Spiral::Elliptical => Pattern::elliptical(region, &cov, w),
+    };
+    let coverage = pattern.coverage_with_capture(&cov, capture);
+    let speed = options.speed;
+    let eigen = cov.symmetric_eigen();
+    let (s1, s2) = (
+        eigen.eigenvalues.max().max(0.0).sqrt(),
+        eigen.eigenvalues.min().max(1e-18).sqrt(),
+    );
+    let record = &mut out.record;
+    record.clearance_m = Some(s.clearance);
+    record.spacing_m = Some(w);
+    record.offset_mean_m = Some([mean.x, mean.y]);
+    record.offset_cov_m2 = Some([[cov[(0, 0)], cov[(0, 1)]], [cov[(1, 0)], cov[(1, 1)]]]);
+    record.sigma_ratio = Some(s1 / s2);
+    record.relative_sigma_before_m = Some([s1, s2]);
+    record.region = Some(RegionRecord {
+        centre_m: [region.centre.x, region.centre.y],
+        angle_rad: region.angle,
+        major_m: region.major,
+        minor_m: region.minor,
+    });
+    record.pattern = Some(PatternRecord {
+        kind: pattern.kind,
+        length_m: coverage.length,
+        half_segment_m: pattern.half_segment,
+        lobe_turns: pattern.lobe_turns,
+        largest_gap_m: coverage.largest_gap,
+        covered_mass: coverage.covered_mass,
+    });
+    record.predicted_expected_time_s = Some(coverage.expected_length / speed);
+    record.lower_bound_offset_s = Some(lower_bound_length(&cov, capture) / speed);
+    record.capture_width_m = Some(capture);
+    record.region_scale = Some(fitted.scale);
+    record.path_m = Some(
+        pattern
+            .waypoints
+            .iter()
+            .step_by(pattern.waypoints.len().div_ceil(400).max(1))
+            .map(|p| [p.x, p.y])
+            .collect(),
+    );
+    (region, pattern, coverage)
+}
+
+/// A rotation search's predicted time (the expected passes before the turn
+/// that catches, each with a lift-off and an approach) and its joint lower
+/// bound over (offset, turn); the log says when every turn's pattern
+/// outlasts the timeout.
+fn rotation_search_times(
+    insert: &Insert,
+    plan: &Plan,
+    coverage: &Coverage,
+    out: &mut Step<InsertRecord>,
+) {
+    let options = &insert.search;
+    let speed = options.speed;
+    let turns = &plan.turns;
+    let extra = turns.expected_extra_passes(plan.second_reach);
+    let reposition = 2.0 * plan.gap / APPROACH_SPEED;
+    let record = &mut out.record;
+    record.predicted_expected_time_s =
+        Some((coverage.expected_length + extra * coverage.length) / speed + extra * reposition);
+    record.lower_bound_offset_turn_s = Some(
+        turns.lower_bound_length(
+            &plan.draws.offsets,
+            plan.capture,
+            plan.capture / turns.spacing,
+        ) / speed,
+    );
+    if let Some(search) = record
+        .second_pin
+        .as_mut()
+        .and_then(|p| p.rotation_search.as_mut())
+    {
+        search.reposition_s = Some(reposition);
+    }
+    // Every turn's pattern to its end: say so when the timeout cuts it.
+    let all = turns.turns.len() as f64 * (coverage.length / speed + reposition);
+    if all > options.timeout {
+        out.log.approximations.push(format!(
+            "the pattern at all {} turns takes {all:.0} s, beyond the {:.0} s timeout: the outer turns are searched only if time is left (set `timeout=`)",
+            turns.turns.len(),
+            options.timeout
+        ));
+    }
+}
