@@ -4,7 +4,7 @@
 //! by BIC) and a report of what the fit could not represent.
 
 use super::covariance::sqrt_psd;
-use super::particles::{normal_vector, tangent};
+use super::particles::normal_vector;
 use super::planar::PlanarParticles;
 use super::so3::{exp, log};
 use super::{BeliefError, Particles, PoseGaussian};
@@ -206,7 +206,7 @@ fn moments(poses: &[Isometry3<f64>], weights: &[f64], mean: &Isometry3<f64>) -> 
     let mut sum_sq = 0.0;
     let mut total = 0.0;
     for (pose, w) in poses.iter().zip(weights) {
-        let (r, t) = tangent(mean, pose);
+        let (r, t) = super::left_perturbation(mean, pose);
         cov_rot += r * r.transpose() * *w;
         cov_trans += t * t.transpose() * *w;
         sum_sq += w * w;
@@ -284,7 +284,7 @@ impl Particles {
             .iter()
             .zip(&w)
             .filter(|(_, wi)| **wi > 0.0)
-            .map(|(p, _)| log(&(p.rotation * mean.rotation.inverse())).norm())
+            .map(|(p, _)| super::left_perturbation(&mean, p).0.norm())
             .fold(0.0, f64::max);
         let mut diagnostics = FitDiagnostics {
             karcher_iterations,
@@ -316,7 +316,7 @@ fn tangent_points(poses: &[Isometry3<f64>], mean: &Isometry3<f64>) -> Vec<Vector
     poses
         .iter()
         .map(|p| {
-            let (r, t) = tangent(mean, p);
+            let (r, t) = super::left_perturbation(mean, p);
             Vector6::new(r.x, r.y, r.z, t.x, t.y, t.z)
         })
         .collect()
@@ -642,7 +642,7 @@ impl Particles {
         let w = self.weights.normalized();
         let (mut var_r, mut var_t) = (Vector3::zeros(), Vector3::zeros());
         for (pose, wi) in self.poses.iter().zip(&w) {
-            let (r, t) = tangent(&mean, pose);
+            let (r, t) = super::left_perturbation(&mean, pose);
             var_r += r.component_mul(&r) * *wi;
             var_t += t.component_mul(&t) * *wi;
         }

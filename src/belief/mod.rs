@@ -33,7 +33,7 @@ pub use fit::{FitConfig, FitDiagnostics, FitReport, Fitted, MixtureComponent};
 pub(crate) use particles::normal_vector6;
 pub use particles::{LogWeights, Particles, Update};
 pub use planar::{PlanarGaussian, PlanarParticles};
-pub use pose::{DroppedCrossCovariance, PoseGaussian, left_perturbed};
+pub use pose::{DroppedCrossCovariance, PoseGaussian, left_perturbation, left_perturbed};
 pub use se3::PoseGaussianSe3;
 
 use nalgebra::Vector3;

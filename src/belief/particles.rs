@@ -2,7 +2,6 @@
 //! effective sample size, systematic resampling and roughening.
 
 use super::BeliefError;
-use super::so3::log;
 use nalgebra::{Isometry3, Vector3};
 use rand::{Rng, RngExt};
 use rand_distr::StandardNormal;
@@ -314,15 +313,4 @@ impl Particles {
         self.poses = indices.iter().map(|&i| self.poses[i]).collect();
         self.weights = LogWeights::uniform(n);
     }
-}
-
-/// The world-side perturbation of `pose` from `mean`.
-pub(crate) fn tangent(
-    mean: &Isometry3<f64>,
-    pose: &Isometry3<f64>,
-) -> (Vector3<f64>, Vector3<f64>) {
-    (
-        log(&(pose.rotation * mean.rotation.inverse())),
-        pose.translation.vector - mean.translation.vector,
-    )
 }

@@ -400,10 +400,7 @@ impl PoseGaussian {
     /// assert_relative_eq!(trans, Vector3::new(0.0, 0.1, 0.0));
     /// ```
     pub fn perturbation_to(&self, pose: &Isometry3<f64>) -> (Vector3<f64>, Vector3<f64>) {
-        (
-            log(&(pose.rotation * self.mean.rotation.inverse())),
-            pose.translation.vector - self.mean.translation.vector,
-        )
+        left_perturbation(&self.mean, pose)
     }
 
     /// The normalised estimation error squared of `truth` under this belief,
@@ -472,5 +469,27 @@ pub fn left_perturbed(
     Isometry3::from_parts(
         Translation3::from(pose.translation.vector + trans),
         exp(rot) * pose.rotation,
+    )
+}
+
+/// The inverse of [`left_perturbed`]: the left perturbation `(ξ_R, ξ_t)`
+/// that takes `from` to `to`, `ξ_R = log(R_to R_fromᵀ)`, `ξ_t = t_to −
+/// t_from`. The one place it is derived.
+///
+/// ```
+/// use nalgebra::{Isometry3, Vector3};
+/// use sigmatask::belief::{left_perturbation, left_perturbed};
+/// let from = Isometry3::new(Vector3::new(0.1, 0.2, 0.3), Vector3::new(0.3, -0.2, 1.0));
+/// let (rot, trans) = (Vector3::new(0.01, 0.02, -0.03), Vector3::new(1e-3, 0.0, 2e-3));
+/// let (r, t) = left_perturbation(&from, &left_perturbed(&from, &rot, &trans));
+/// assert!((r - rot).norm() < 1e-12 && (t - trans).norm() < 1e-15);
+/// ```
+pub fn left_perturbation(
+    from: &Isometry3<f64>,
+    to: &Isometry3<f64>,
+) -> (Vector3<f64>, Vector3<f64>) {
+    (
+        log(&(to.rotation * from.rotation.inverse())),
+        to.translation.vector - from.translation.vector,
     )
 }

@@ -23,7 +23,8 @@
 //! registered again from the estimate; the spread of those estimates is the
 //! covariance of the pose.
 
-use crate::belief::so3::{hat, log};
+use crate::belief::left_perturbation;
+use crate::belief::so3::hat;
 use crate::belief::{PoseGaussian, left_perturbed};
 use nalgebra::{
     Isometry3, Matrix3, Matrix6, Point3, Translation3, UnitQuaternion, Vector3, Vector6,
@@ -358,8 +359,7 @@ pub fn uncertainty<R: Rng + ?Sized>(
         let Ok(fit) = register(&cloud, half, estimate) else {
             continue;
         };
-        let r = log(&(fit.camera_from_part.rotation * estimate.rotation.inverse()));
-        let t = fit.camera_from_part.translation.vector - estimate.translation.vector;
+        let (r, t) = left_perturbation(estimate, &fit.camera_from_part);
         cov_rot += r * r.transpose();
         cov_trans += t * t.transpose();
         used += 1;

@@ -12,7 +12,8 @@
 use super::store::{Frame, PartBelief, Representation};
 use super::trace::StepOutcome;
 use super::{Context, Step, Stop};
-use crate::belief::{CorrelatedPose, so3};
+use crate::belief::CorrelatedPose;
+use crate::belief::left_perturbation;
 use crate::cell::{FeatureShape, GuardedMove, GuardedOutcome, StopCondition};
 use crate::estimate::touch::{
     FACE_NAMES, Keepout, ProximityModel, ScalingSeries, TouchReading, TouchSession, TouchSetting,
@@ -317,8 +318,7 @@ fn conclude(
     record.prior_sigma_trans_m = Some([psd(3), psd(4), psd(5)]);
     if let Some(truth) = ctx.truth().and_then(|t| t.part_in_base(name)) {
         let mean = estimate.gaussian.mean();
-        let rot = so3::log(&(truth.rotation * mean.rotation.inverse()));
-        let trans = truth.translation.vector - mean.translation.vector;
+        let (rot, trans) = left_perturbation(mean, &truth);
         let d = Vector6::new(rot.x, rot.y, rot.z, trans.x, trans.y, trans.z);
         let nees = estimate
             .gaussian

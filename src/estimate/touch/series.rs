@@ -2,7 +2,8 @@
 //! Gauss–Newton polish and importance sampling of the posterior.
 
 use super::*;
-use crate::belief::{BeliefError, CorrelatedPose, Particles, left_perturbed, so3};
+use crate::belief::left_perturbation;
+use crate::belief::{BeliefError, CorrelatedPose, Particles, left_perturbed};
 use nalgebra::{DMatrix, DVector, Isometry3, Matrix6, Vector3, Vector6};
 use rand::{Rng, RngExt};
 use rayon::prelude::*;
@@ -152,10 +153,9 @@ pub(super) fn perturbed(pose: &Isometry3<f64>, xi: &Vector6<f64>) -> Isometry3<f
     )
 }
 
-/// The left perturbation `[δR; δt]` that takes `from` to `to`.
+/// The left perturbation `[δR; δt]` that takes `from` to `to`, stacked.
 pub(super) fn tangent(from: &Isometry3<f64>, to: &Isometry3<f64>) -> Vector6<f64> {
-    let r = so3::log(&(to.rotation * from.rotation.inverse()));
-    let t = to.translation.vector - from.translation.vector;
+    let (r, t) = left_perturbation(from, to);
     Vector6::new(r.x, r.y, r.z, t.x, t.y, t.z)
 }
 
