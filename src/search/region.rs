@@ -225,13 +225,7 @@ pub fn coverage_region(samples: &[Vector2<f64>], k: f64) -> Result<Ellipse, Regi
     if samples.len() < 3 {
         return Err(RegionError::TooFewPoints(samples.len()));
     }
-    let n = samples.len() as f64;
-    let mean: Vector2<f64> = samples.iter().sum::<Vector2<f64>>() / n;
-    let cov = samples
-        .iter()
-        .map(|s| (s - mean) * (s - mean).transpose())
-        .sum::<Matrix2<f64>>()
-        / (n - 1.0);
+    let (mean, cov) = crate::belief::moments::mean_cov(samples);
     let inverse = cov
         .try_inverse()
         .ok_or_else(|| RegionError::Solver("the samples lie on a line".to_string()))?;

@@ -234,6 +234,37 @@ pub fn localize_from<R: Rng + ?Sized>(
     starts: &[Isometry3<f64>],
     rng: &mut R,
 ) -> Result<TouchEstimate, TouchError> {
+    validate(readings, model)?;
+    let white = Whitening::new(prior);
+    let problem = Problem {
+        white: &white,
+        model,
+        readings,
+    };
+    let series = anneal(&problem, prior, config, rng);
+    // The series leaves the mode to about its precision: the polish starts
+    // with readings counted inliers to a few times that.
+    let polish_tau =
+        (3.0 * config.precision_m.max(model.sigma_position) / model.sigma_position).powi(2);
+    let (map, cov, series_mode) = mode(&problem, prior, &series, starts, polish_tau);
+    let rival_nats = rival(&problem, &series, &map, &cov, polish_tau);
+    let particles = importance(&problem, &map, &cov, config.posterior_particles, rng)?;
+    let effective_sample_size = particles.effective_sample_size();
+    let gaussian = weighted_gaussian(&particles, &map)?;
+    Ok(TouchEstimate {
+        readings: reading_fits(model, gaussian.mean(), readings),
+        evaluations: series.evaluations + particles.len(),
+        particles,
+        gaussian,
+        stages: series.stages,
+        effective_sample_size,
+        rival_nats,
+        series_mode,
+    })
+}
+
+/// Finite readings and a model of positive, finite sizes and noises.
+fn validate(readings: &[TouchReading], model: &ProximityModel) -> Result<(), TouchError> {
     if readings.is_empty() {
         return Err(TouchError::NoReadings);
     }
@@ -263,7 +294,56 @@ pub fn localize_from<R: Rng + ?Sized>(
     {
         return Err(TouchError::BadModel);
     }
-    let white = Whitening::new(prior);
+    Ok(())
+}
+
+/// What the likelihood is evaluated on: the prior's whitening, the model
+/// and the readings.
+struct Problem<'a> {
+    white: &'a Whitening,
+    model: &'a ProximityModel,
+    readings: &'a [TouchReading],
+}
+
+impl Problem<'_> {
+    /// The log posterior of a pose.
+    fn log_posterior(&self, pose: &Isometry3<f64>) -> f64 {
+        self.white.log_prior(pose) + self.model.log_likelihood(pose, self.readings, 1.0)
+    }
+
+    /// Gauss–Newton on the robust objective from `start`: the optimum and
+    /// its Hessian.
+    fn polish(&self, start: Isometry3<f64>, tau: f64) -> (Isometry3<f64>, Matrix6<f64>) {
+        polish(
+            self.white,
+            self.model,
+            self.readings,
+            start,
+            (None, None),
+            tau,
+        )
+    }
+}
+
+/// The last stage of the Scaling Series: its samples (whitened) and their
+/// log weights, with the stages and likelihood evaluations it took.
+struct Annealed {
+    samples: Vec<Vector6<f64>>,
+    log_w: Vec<f64>,
+    stages: usize,
+    evaluations: usize,
+}
+
+/// The Scaling Series from a ball of `region_sigmas` down to the scale at
+/// which the probe's noise is resolved, each stage's likelihood tempered to
+/// its neighbourhood's radius, the last untempered and with the prior.
+fn anneal<R: Rng + ?Sized>(
+    problem: &Problem<'_>,
+    prior: &CorrelatedPose,
+    config: &ScalingSeries,
+    rng: &mut R,
+) -> Annealed {
+    let (white, model, readings) = (problem.white, problem.model, problem.readings);
     let prior_scale = prior
         .cov()
         .fixed_view::<3, 3>(3, 3)
@@ -320,105 +400,132 @@ pub fn localize_from<R: Rng + ?Sized>(
         radius = next;
         last = (samples, log_w);
     }
+    Annealed {
+        samples: last.0,
+        log_w: last.1,
+        stages,
+        evaluations,
+    }
+}
 
-    // The mode: the best sample of the last stage, polished.
-    let (samples, log_w) = last;
-    let best = samples
+/// The mode: the series' best sample polished, against the other `starts`
+/// polished; the series' own unless another is clearly better (by more
+/// than a nat). Its Laplace covariance (the prior's when the Hessian is
+/// singular), and whether the series' own mode won.
+fn mode(
+    problem: &Problem<'_>,
+    prior: &CorrelatedPose,
+    series: &Annealed,
+    starts: &[Isometry3<f64>],
+    polish_tau: f64,
+) -> (Isometry3<f64>, Matrix6<f64>, bool) {
+    let white = problem.white;
+    let best = series
+        .samples
         .iter()
-        .zip(&log_w)
+        .zip(&series.log_w)
         .max_by(|a, b| a.1.total_cmp(b.1))
         .map(|(z, _)| white.pose(z))
         .unwrap_or(white.mean);
-    // The series leaves the mode to about its precision: the polish starts
-    // with readings counted inliers to a few times that.
-    let polish_tau =
-        (3.0 * config.precision_m.max(model.sigma_position) / model.sigma_position).powi(2);
-    let log_posterior =
-        |pose: &Isometry3<f64>| white.log_prior(pose) + model.log_likelihood(pose, readings, 1.0);
     let polished: Vec<(Isometry3<f64>, Matrix6<f64>)> = std::iter::once(best)
         .chain(starts.iter().copied())
-        .map(|start| polish(&white, model, readings, start, (None, None), polish_tau))
+        .map(|start| problem.polish(start, polish_tau))
         .collect();
-    let scores: Vec<f64> = polished.iter().map(|(p, _)| log_posterior(p)).collect();
+    let scores: Vec<f64> = polished
+        .iter()
+        .map(|(p, _)| problem.log_posterior(p))
+        .collect();
     let winner = (0..polished.len())
         .max_by(|&a, &b| scores[a].total_cmp(&scores[b]))
         .unwrap_or(0);
-    // The series' own mode, unless another start is clearly better.
     let winner = if scores[winner] > scores[0] + 1.0 {
         winner
     } else {
         0
     };
     let (map, hessian) = polished[winner];
-    let series_mode = winner == 0;
     let cov = hessian
         .try_inverse()
         .map(|c| crate::belief::covariance::symmetrized(&c))
         .unwrap_or_else(|| *prior.cov());
+    (map, cov, winner == 0)
+}
 
-    // The series' mass far from the mode: a second explanation.
-    // Another explanation: the series' best samples, polished each; a
-    // result more than 5σ (of the posterior) from the mode that is nearly
-    // as likely is a rival pose the touches cannot rule out.
-    let rival_nats = {
-        let inv = cov.try_inverse().unwrap_or_else(Matrix6::zeros);
-        let mut order: Vec<usize> = (0..samples.len()).collect();
-        order.sort_by(|&a, &b| log_w[b].total_cmp(&log_w[a]));
-        let best_score = log_posterior(&map);
-        order
-            .iter()
-            .take(RIVAL_CANDIDATES)
-            .map(|&i| {
-                polish(
-                    &white,
-                    model,
-                    readings,
-                    white.pose(&samples[i]),
-                    (None, None),
-                    polish_tau,
-                )
+/// Another explanation: the series' best samples, polished each; a result
+/// more than 5σ (of the posterior) from the mode that is nearly as likely
+/// is a rival pose the touches cannot rule out. How much less likely the
+/// best rival is (nats), when there is one.
+fn rival(
+    problem: &Problem<'_>,
+    series: &Annealed,
+    map: &Isometry3<f64>,
+    cov: &Matrix6<f64>,
+    polish_tau: f64,
+) -> Option<f64> {
+    let inv = cov.try_inverse().unwrap_or_else(Matrix6::zeros);
+    let mut order: Vec<usize> = (0..series.samples.len()).collect();
+    order.sort_by(|&a, &b| series.log_w[b].total_cmp(&series.log_w[a]));
+    let best_score = problem.log_posterior(map);
+    order
+        .iter()
+        .take(RIVAL_CANDIDATES)
+        .map(|&i| {
+            problem
+                .polish(problem.white.pose(&series.samples[i]), polish_tau)
                 .0
-            })
-            .filter(|pose| {
-                let d = tangent(&map, pose);
-                (d.transpose() * inv * d)[0] > 25.0
-            })
-            .map(|pose| best_score - log_posterior(&pose))
-            .fold(None, |acc: Option<f64>, gap| {
-                Some(acc.map_or(gap, |a| a.min(gap)))
-            })
-    };
+        })
+        .filter(|pose| {
+            let d = tangent(map, pose);
+            (d.transpose() * inv * d)[0] > 25.0
+        })
+        .map(|pose| best_score - problem.log_posterior(&pose))
+        .fold(None, |acc: Option<f64>, gap| {
+            Some(acc.map_or(gap, |a| a.min(gap)))
+        })
+}
 
-    // Importance sampling from an inflated Laplace approximation.
+/// `n` weighted samples of the posterior: drawn from the Laplace
+/// approximation at the mode inflated 1.5×, weighted by the true posterior
+/// over the proposal.
+fn importance<R: Rng + ?Sized>(
+    problem: &Problem<'_>,
+    map: &Isometry3<f64>,
+    cov: &Matrix6<f64>,
+    n: usize,
+    rng: &mut R,
+) -> Result<Particles, BeliefError> {
     let inflation = 1.5f64;
     let proposal = crate::belief::covariance::sqrt_psd(&(cov * inflation * inflation));
     let proposal_inv = (cov * inflation * inflation)
         .try_inverse()
         .unwrap_or_else(Matrix6::zeros);
-    let draws: Vec<Vector6<f64>> = (0..config.posterior_particles.max(1))
+    let draws: Vec<Vector6<f64>> = (0..n.max(1))
         .map(|_| proposal * crate::belief::normal_vector6(rng))
         .collect();
-    let poses: Vec<Isometry3<f64>> = draws.iter().map(|xi| perturbed(&map, xi)).collect();
+    let poses: Vec<Isometry3<f64>> = draws.iter().map(|xi| perturbed(map, xi)).collect();
     let log_weights: Vec<f64> = poses
         .par_iter()
         .zip(draws.par_iter())
         .map(|(pose, xi)| {
-            white.log_prior(pose)
-                + model.log_likelihood(pose, readings, 1.0)
-                + 0.5 * (xi.transpose() * proposal_inv * xi)[0]
+            problem.log_posterior(pose) + 0.5 * (xi.transpose() * proposal_inv * xi)[0]
         })
         .collect();
-    evaluations += poses.len();
-    let particles = Particles::from_log_weights(poses, log_weights)?;
-    let effective_sample_size = particles.effective_sample_size();
-    let gaussian = weighted_gaussian(&particles, &map)?;
+    Particles::from_log_weights(poses, log_weights)
+}
 
+/// Each reading's distance from the estimate, in σ, and whether it is an
+/// outlier (beyond the model's outlier distance).
+fn reading_fits(
+    model: &ProximityModel,
+    estimate: &Isometry3<f64>,
+    readings: &[TouchReading],
+) -> Vec<ReadingFit> {
     let cap = model.outlier_distance;
-    let fits = readings
+    readings
         .iter()
         .map(|reading| match reading {
             TouchReading::Contact { centre, normal } => {
-                let (face, d2) = model.contact_distance2(gaussian.mean(), centre, normal);
+                let (face, d2) = model.contact_distance2(estimate, centre, normal);
                 ReadingFit {
                     face: Some(face),
                     distance_sigmas: d2.sqrt(),
@@ -426,7 +533,7 @@ pub fn localize_from<R: Rng + ?Sized>(
                 }
             }
             TouchReading::Miss { .. } => {
-                let d = model.reading_distance2(gaussian.mean(), reading).sqrt();
+                let d = model.reading_distance2(estimate, reading).sqrt();
                 ReadingFit {
                     face: None,
                     distance_sigmas: d,
@@ -434,17 +541,7 @@ pub fn localize_from<R: Rng + ?Sized>(
                 }
             }
         })
-        .collect();
-    Ok(TouchEstimate {
-        particles,
-        gaussian,
-        readings: fits,
-        stages,
-        evaluations,
-        effective_sample_size,
-        rival_nats,
-        series_mode,
-    })
+        .collect()
 }
 
 /// An even-density cover of the union of the balls of `radius` around
