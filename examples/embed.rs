@@ -6,8 +6,9 @@
 //! "not supported". It knows where the part really is and reports it as a
 //! pose estimate drawn from the covariance its (pretend) vendor estimator
 //! reports. The run returns the trace and every part's final belief; over
-//! many seeds the NEES of the truth under the final `PoseGaussian` averages
-//! its 6 degrees of freedom: the belief is honest.
+//! 200 seeds the NEES of the truth under the final `PoseGaussian` averages
+//! its 6 degrees of freedom and 95 % of the truths lie inside the 95 %
+//! region (χ²₆ ≤ 12.59): the belief is honest.
 //!
 //! Run: `cargo run --release --example embed`
 
@@ -84,6 +85,7 @@ fn main() {
     let base_from_part = Isometry3::translation(0.5, 0.1, 0.055);
     let runs = 200;
     let mut total_nees = 0.0;
+    let mut inside = 0;
     for seed in 0..runs {
         let mut cell = BenchCamera {
             rng: StdRng::seed_from_u64(seed),
@@ -110,10 +112,16 @@ fn main() {
             eprintln!("seed {seed}: no belief about obj1");
             std::process::exit(1);
         };
-        total_nees += obj1.nees(&base_from_part).0;
+        let nees = obj1.nees(&base_from_part).0;
+        total_nees += nees;
+        // The 95 % quantile of χ² with 6 degrees of freedom.
+        if nees <= 12.592 {
+            inside += 1;
+        }
     }
     println!(
-        "\nmean NEES of the truth under the final belief over {runs} runs: {:.2} (an honest belief averages 6)",
-        total_nees / runs as f64
+        "\nover {runs} runs, the truth under the final belief: mean NEES {:.2} (honest: 6), {:.1} % inside the 95 % region (honest: 95 %)",
+        total_nees / runs as f64,
+        100.0 * inside as f64 / runs as f64
     );
 }
