@@ -149,19 +149,24 @@ enum Command {
 /// reports it).
 const CANCELLED: u8 = 130;
 
-/// The token Ctrl-C cancels: the first Ctrl-C stops the motion in progress
-/// and lets the run end with its partial trace; a second one exits at once.
+/// The token Ctrl-C cancels: the first Ctrl-C (SIGINT) stops the motion
+/// in progress and lets the run end with its partial trace; a second one
+/// exits at once.
 fn cancel_on_ctrl_c() -> CancelToken {
     let token = CancelToken::new();
     let handler = token.clone();
-    let installed = ctrlc::set_handler(move || {
-        if handler.is_cancelled() {
-            std::process::exit(i32::from(CANCELLED));
+    match signal_hook::iterator::Signals::new([signal_hook::consts::SIGINT]) {
+        Ok(mut signals) => {
+            std::thread::spawn(move || {
+                for _ in signals.forever() {
+                    if handler.is_cancelled() {
+                        std::process::exit(i32::from(CANCELLED));
+                    }
+                    handler.cancel();
+                }
+            });
         }
-        handler.cancel();
-    });
-    if let Err(error) = installed {
-        eprintln!("warning: Ctrl-C cannot cancel this run: {error}");
+        Err(error) => eprintln!("warning: Ctrl-C cannot cancel this run: {error}"),
     }
     token
 }
