@@ -140,6 +140,21 @@ impl Compiled {
     }
 }
 
+/// Why a cell file gave no description.
+enum LoadError {
+    Description(cell::description::DescriptionError),
+    Remote(cell::remote::ConnectError),
+}
+
+/// A cell file's description: read from the file, or, for a remote cell,
+/// from its server's answer to hello.
+fn load_cell(file: &Path, shown: &str) -> Result<cell::CellDescription, LoadError> {
+    match cell::CellDescription::load_file(file, shown).map_err(LoadError::Description)? {
+        cell::CellFile::Local(description) => Ok(*description),
+        cell::CellFile::Remote(remote) => cell::remote::facts(&remote).map_err(LoadError::Remote),
+    }
+}
+
 /// A cell file's parse error also drawn where it is in the file.
 fn in_the_cell_file(
     diagnostic: diagnostic::Diagnostic,
@@ -193,10 +208,11 @@ pub fn compile_in(source: &str, task_path: Option<&Path>, cell_path: Option<&Pat
         syntax::ast::StatementKind::Cell { path, path_span } => Some((path.clone(), *path_span)),
         _ => None,
     });
+    let remote_help = "the facts of a remote cell come from its server: start it (`sigmatask serve`, or python3 -m sigmatask_cell.mock) and check `address` and `token_file`";
     if let Some(path) = cell_path {
-        match cell::CellDescription::load(path) {
+        match load_cell(path, &path.display().to_string()) {
             Ok(loaded) => cell = loaded,
-            Err(error) => diagnostics.push(in_the_cell_file(
+            Err(LoadError::Description(error)) => diagnostics.push(in_the_cell_file(
                 diagnostic::Diagnostic::error(check::codes::cell_file, error.to_string())
                     .with_label(syntax::Span::new(0, 0), "the cell given with --cell")
                     .with_help("see tasks/cells/ for examples"),
@@ -204,14 +220,19 @@ pub fn compile_in(source: &str, task_path: Option<&Path>, cell_path: Option<&Pat
                 path,
                 &path.display().to_string(),
             )),
+            Err(LoadError::Remote(error)) => diagnostics.push(
+                diagnostic::Diagnostic::error(check::codes::cell_file, error.to_string())
+                    .with_label(syntax::Span::new(0, 0), "the cell given with --cell")
+                    .with_help(remote_help),
+            ),
         }
     } else if let Some((path, span)) = cell_statement {
         let folder = task_path
             .and_then(Path::parent)
             .unwrap_or_else(|| Path::new(""));
-        match cell::CellDescription::load_as(&folder.join(&path), &path) {
+        match load_cell(&folder.join(&path), &path) {
             Ok(loaded) => cell = loaded,
-            Err(error) => diagnostics.push(in_the_cell_file(
+            Err(LoadError::Description(error)) => diagnostics.push(in_the_cell_file(
                 diagnostic::Diagnostic::error(check::codes::cell_file, error.to_string())
                     .with_label(span, "this cell description")
                     .with_help(
@@ -221,6 +242,11 @@ pub fn compile_in(source: &str, task_path: Option<&Path>, cell_path: Option<&Pat
                 &folder.join(&path),
                 &path,
             )),
+            Err(LoadError::Remote(error)) => diagnostics.push(
+                diagnostic::Diagnostic::error(check::codes::cell_file, error.to_string())
+                    .with_label(span, "this remote cell")
+                    .with_help(remote_help),
+            ),
         }
     }
     let checked = check::check(&parsed.file, source, &cell_facts(&cell));

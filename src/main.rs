@@ -141,8 +141,41 @@ enum Command {
         plot: Option<PathBuf>,
     },
     /// Print the JSON Schema of a run's trace (`run --json`), generated
-    /// from its types: `docs/trace.schema.json` is this output.
-    Schema,
+    /// from its types: `docs/trace.schema.json` is this output. With
+    /// `--protocol`, the schema of every message of the cell protocol
+    /// (`docs/cell-protocol.schema.json`).
+    Schema {
+        /// The cell protocol's messages instead of the trace.
+        #[arg(long)]
+        protocol: bool,
+    },
+    /// Serve a cell over the cell protocol (docs/cell-protocol.md), for
+    /// `kind = "remote"` cell files: the simulated cell of a description,
+    /// or a scripted one.
+    ///
+    /// The first line on stdout is `listening on HOST:PORT`; each session's
+    /// end and its reason go to stderr. One session at a time. Listening
+    /// beyond loopback requires a token file. Exit status: 2 on bad input.
+    Serve {
+        /// The cell description to serve (default: the built-in simulated
+        /// cell).
+        cell: Option<PathBuf>,
+        /// Where to listen, `HOST:PORT` (a port of 0 picks a free one).
+        #[arg(long, default_value = "127.0.0.1:7070")]
+        listen: String,
+        /// A file holding the token clients must present (required beyond
+        /// loopback; keep it mode 0600).
+        #[arg(long)]
+        token_file: Option<PathBuf>,
+        /// Every session's world from this seed; without it, each session's
+        /// world comes from the seed the client sends (the run's `--seed`),
+        /// so runs through the server match runs in-process.
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Answer ground-truth requests (for NEES in the client's traces).
+        #[arg(long)]
+        truth: bool,
+    },
 }
 
 /// The exit status of a run Ctrl-C cancelled (128 + SIGINT, as a shell
@@ -212,10 +245,28 @@ fn main() -> ExitCode {
             plot: plot.as_deref(),
             cancel: &cancel,
         }),
-        Command::Schema => {
-            out!("{}", Trace::json_schema());
+        Command::Schema { protocol } => {
+            if protocol {
+                out!("{}", sigmatask::cell::protocol::json_schema());
+            } else {
+                out!("{}", Trace::json_schema());
+            }
             ExitCode::SUCCESS
         }
+        Command::Serve {
+            cell,
+            listen,
+            token_file,
+            seed,
+            truth,
+        } => serve(
+            cell.as_deref(),
+            &listen,
+            token_file.as_deref(),
+            seed,
+            truth,
+            &cancel,
+        ),
     };
     if cancel.is_cancelled() {
         eprintln!("cancelled");
@@ -393,10 +444,16 @@ fn test(paths: &[PathBuf], runs: u64, seed: u64, cancel: &CancelToken) -> ExitCo
                 continue;
             }
         };
-        let traces: Vec<Result<Trace, String>> = (0..runs)
-            .into_par_iter()
-            .map(|i| run_once(&prepared, seed + i, cancel))
-            .collect();
+        let traces: Vec<Result<Trace, String>> = if one_session_at_a_time(&prepared) {
+            (0..runs)
+                .map(|i| run_once(&prepared, seed + i, cancel))
+                .collect()
+        } else {
+            (0..runs)
+                .into_par_iter()
+                .map(|i| run_once(&prepared, seed + i, cancel))
+                .collect()
+        };
         let traces: Vec<Trace> = match traces.into_iter().collect() {
             Ok(t) => t,
             Err(message) => {
@@ -550,7 +607,12 @@ fn campaign(args: &CampaignArgs<'_>) -> ExitCode {
             })
             .collect::<Vec<_>>()
     };
-    let results = match args.jobs {
+    let workers = if prepared.iter().any(|(_, c)| one_session_at_a_time(c)) {
+        Some(1)
+    } else {
+        args.jobs
+    };
+    let results = match workers {
         Some(n) => match rayon::ThreadPoolBuilder::new()
             .num_threads(n.max(1))
             .build()
@@ -608,6 +670,141 @@ fn campaign(args: &CampaignArgs<'_>) -> ExitCode {
     } else {
         ExitCode::from(1)
     }
+}
+
+/// A served cell takes one session at a time: its runs go one after
+/// another.
+fn one_session_at_a_time(compiled: &sigmatask::Compiled) -> bool {
+    compiled.cell.kind == sigmatask::cell::CellKind::Remote
+}
+
+/// `sigmatask serve`.
+fn serve(
+    cell: Option<&Path>,
+    listen: &str,
+    token_file: Option<&Path>,
+    seed: Option<u64>,
+    truth: bool,
+    cancel: &CancelToken,
+) -> ExitCode {
+    use sigmatask::cell::serve::{ServeOptions, Server};
+    use sigmatask::cell::{CellDescription, CellFile, CellKind};
+    use std::net::ToSocketAddrs;
+    let description = match cell {
+        None => CellDescription::builtin(),
+        Some(path) => match CellDescription::load_file(path, &path.display().to_string()) {
+            Ok(CellFile::Local(description)) => *description,
+            Ok(CellFile::Remote(_)) => {
+                eprintln!(
+                    "error: {} is a remote cell: serve the cell it names where it is served",
+                    path.display()
+                );
+                return ExitCode::from(2);
+            }
+            Err(error) => {
+                eprintln!("error: {error}");
+                return ExitCode::from(2);
+            }
+        },
+    };
+    if description.kind == CellKind::Hardware {
+        eprintln!(
+            "error: {} is hardware: serve it with the Python server (python/sigmatask_cell) or your own",
+            description.name
+        );
+        return ExitCode::from(2);
+    }
+    let addresses: Vec<std::net::SocketAddr> = match listen.to_socket_addrs() {
+        Ok(addresses) => addresses.collect(),
+        Err(error) => {
+            eprintln!("error: --listen {listen}: {error}");
+            return ExitCode::from(2);
+        }
+    };
+    let token = match token_file {
+        Some(path) => match read_token(path) {
+            Ok(token) => token,
+            Err(message) => {
+                eprintln!("error: {message}");
+                return ExitCode::from(2);
+            }
+        },
+        None => String::new(),
+    };
+    if token.is_empty() && addresses.iter().any(|a| !a.ip().is_loopback()) {
+        eprintln!(
+            "error: --listen {listen} is beyond loopback: give a --token-file (128 random bits, mode 0600), or tunnel over SSH"
+        );
+        return ExitCode::from(2);
+    }
+    let options = ServeOptions {
+        token,
+        truth,
+        control_rate_hz: 1.0 / description.sim.dt_s,
+        ..ServeOptions::default()
+    };
+    let served = description.clone();
+    let open = std::sync::Arc::new(move |start: &sigmatask::cell::serve::SessionStart| {
+        let seed = seed.or(start.seed).unwrap_or(0);
+        sigmatask::cell::open(&served, seed)
+            .map(|cell| (cell, served.clone()))
+            .map_err(|e| e.to_string())
+    });
+    let log = std::sync::Arc::new(|message: &str| eprintln!("{message}"));
+    let server = match Server::bind(listen, options, open, log) {
+        Ok(server) => server,
+        Err(error) => {
+            eprintln!("error: cannot listen on {listen}: {error}");
+            return ExitCode::from(2);
+        }
+    };
+    match server.local_addr() {
+        Ok(address) => outln!("listening on {address}"),
+        Err(error) => {
+            eprintln!("error: {error}");
+            return ExitCode::from(2);
+        }
+    }
+    let watched = cancel.clone();
+    std::thread::spawn(move || {
+        while !watched.is_cancelled() {
+            std::thread::sleep(std::time::Duration::from_millis(50));
+        }
+        eprintln!("stopping: Ctrl-C");
+        std::process::exit(i32::from(CANCELLED));
+    });
+    match server.run() {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(error) => {
+            eprintln!("error: {error}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+/// A token file's content, trimmed; refused when empty, warned about when
+/// others may read it.
+fn read_token(path: &Path) -> Result<String, String> {
+    let token = std::fs::read_to_string(path)
+        .map_err(|e| format!("cannot read the token file {}: {e}", path.display()))?
+        .trim()
+        .to_string();
+    if token.is_empty() {
+        return Err(format!("the token file {} is empty", path.display()));
+    }
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        if let Ok(meta) = std::fs::metadata(path)
+            && meta.permissions().mode() & 0o077 != 0
+        {
+            eprintln!(
+                "warning: the token file {} is readable by others (chmod 600 it)",
+                path.display()
+            );
+        }
+    }
+    Ok(token)
 }
 
 fn check(files: &[PathBuf]) -> ExitCode {

@@ -25,7 +25,7 @@ use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
 /// A pose as written in a description.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct PoseDescription {
     /// Position (m).
@@ -62,7 +62,9 @@ impl PoseDescription {
 }
 
 /// What kind of cell a description is for.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, schemars::JsonSchema,
+)]
 #[serde(rename_all = "lowercase")]
 pub enum CellKind {
     /// The built-in physically simulated cell.
@@ -72,10 +74,68 @@ pub enum CellKind {
     Scripted,
     /// Real hardware, through an integrator's implementation of the trait.
     Hardware,
+    /// A cell another process serves over the cell protocol
+    /// (`docs/cell-protocol.md`): the file gives `address` and
+    /// `token_file`; the facts come from the server's answer to `hello`.
+    Remote,
+}
+
+/// A remote cell's file: where its server listens and the token to show
+/// it. Nothing else: the cell's facts come from the server.
+///
+/// ```toml
+/// name = "UR5e cell"        # optional: the server's name otherwise
+/// kind = "remote"
+/// address = "127.0.0.1:7070"
+/// token_file = "cell.token" # relative to this file; optional on loopback
+/// ```
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RemoteDescription {
+    /// A name for messages, instead of the server's.
+    #[serde(default)]
+    pub name: Option<String>,
+    /// Always `remote`.
+    pub kind: CellKind,
+    /// `HOST:PORT` of the server.
+    pub address: String,
+    /// The file holding the session token (resolved against the cell
+    /// file's folder on load).
+    #[serde(default)]
+    pub token_file: Option<PathBuf>,
+    /// How long to wait for the connection and the hello (s).
+    #[serde(default = "default_connect_timeout")]
+    pub connect_timeout_s: f64,
+}
+
+fn default_connect_timeout() -> f64 {
+    5.0
+}
+
+impl RemoteDescription {
+    /// The token, read from the token file (trimmed); empty without one.
+    pub fn token(&self) -> Result<String, String> {
+        match &self.token_file {
+            None => Ok(String::new()),
+            Some(path) => std::fs::read_to_string(path)
+                .map(|t| t.trim().to_string())
+                .map_err(|e| format!("cannot read the token file {}: {e}", path.display())),
+        }
+    }
+}
+
+/// A cell file: a description of a cell this process opens, or the
+/// address of one another process serves.
+#[derive(Debug, Clone, PartialEq)]
+pub enum CellFile {
+    /// A cell described in full (sim, scripted, hardware).
+    Local(Box<CellDescription>),
+    /// A served cell.
+    Remote(RemoteDescription),
 }
 
 /// The robot arm.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct RobotDescription {
     /// σ of the positioning error of the tool, each axis (m).
@@ -95,7 +155,7 @@ fn default_repeatability() -> f64 {
 
 /// The touch probe: a ball-tipped stylus the end-effector carries along
 /// its z axis, deployed for `touch localize`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ProbeDescription {
     /// The tip ball's radius (m).
@@ -166,7 +226,7 @@ impl Default for ProbeDescription {
 }
 
 /// The parallel-jaw gripper.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct GripperDescription {
     /// The widest opening of the fingers (m).
@@ -208,7 +268,7 @@ fn default_width_sigma() -> f64 {
 }
 
 /// The wrist force/torque sensor.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ForceSensorDescription {
     /// Range of each force axis (N).
@@ -227,7 +287,7 @@ fn default_torque_sigma() -> f64 {
 }
 
 /// Safety limits, enforced by the executor and by the cell.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct LimitsDescription {
     /// The largest contact force any step may command (N).
@@ -239,7 +299,7 @@ pub struct LimitsDescription {
 }
 
 /// A camera of the cell and what is known of its pose.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct CameraDescription {
     /// The name a task uses (`locate obj1 via NAME`).
@@ -269,7 +329,7 @@ pub struct CameraDescription {
 }
 
 /// A pinhole 3D camera's image, calibration and depth noise.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct CloudDescription {
     /// Image size, width and height (px).
@@ -299,7 +359,7 @@ fn default_stride() -> usize {
 /// The noise of a simulated 3D camera's pose estimates, in the camera frame
 /// (z along the optical axis). A stereo camera measures depth several times
 /// worse than it measures across the image.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct CameraNoiseDescription {
     /// σ of the position across the image, x and y (m).
@@ -312,7 +372,7 @@ pub struct CameraNoiseDescription {
 
 /// Where a simulated part really stands: a distribution the sim draws from
 /// with the run's seed.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct PlacementDescription {
     /// The part's name in the task.
@@ -331,7 +391,7 @@ pub struct PlacementDescription {
 }
 
 /// Physics settings of the simulated cell (see SIMULATION.md for why).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct SimDescription {
     /// Time step (s).
@@ -417,7 +477,7 @@ impl CameraDescription {
 }
 
 /// The compliant search as this cell performs it.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct SearchDescription {
     /// The effective capture width of a search path (the band around it in
@@ -443,7 +503,7 @@ impl Default for SearchDescription {
 }
 
 /// What a cell has.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct CellDescription {
     /// A human name for messages.
@@ -479,6 +539,10 @@ pub struct CellDescription {
     /// True placements of the parts, for a simulated cell.
     #[serde(default, rename = "placement")]
     pub placements: Vec<PlacementDescription>,
+    /// For a remote cell: where it is served (set when the file is a
+    /// remote one and the facts came from the server; never in a file).
+    #[serde(skip)]
+    pub remote: Option<RemoteDescription>,
 }
 
 fn default_robot() -> RobotDescription {
@@ -541,6 +605,14 @@ pub enum DescriptionError {
     },
 }
 
+/// The line and column (from 1) of a byte offset.
+fn line_column(text: &str, offset: usize) -> (usize, usize) {
+    let before = &text[..offset.min(text.len())];
+    let line = before.matches('\n').count() + 1;
+    let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+    (line, column)
+}
+
 impl CellDescription {
     /// The built-in simulated cell: the paper's platform (Robotiq 2F-85
     /// gripper opening to 85 mm, an ATI Gamma F/T sensor, one 3D camera
@@ -575,6 +647,7 @@ impl CellDescription {
                 probe: ProbeDescription::default(),
                 sim: SimDescription::default(),
                 placements: Vec::new(),
+                remote: None,
             }
         })
     }
@@ -594,16 +667,28 @@ impl CellDescription {
     pub fn from_toml(text: &str, path: &str) -> Result<CellDescription, DescriptionError> {
         let cell: CellDescription = toml::from_str(text).map_err(|e| DescriptionError::Parse {
             path: path.to_string(),
-            at: e.span().map(|span| {
-                let before = &text[..span.start.min(text.len())];
-                let line = before.matches('\n').count() + 1;
-                let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
-                (line, column)
-            }),
+            at: e.span().map(|span| line_column(text, span.start)),
             span: e.span(),
             message: e.message().to_string(),
         })?;
         cell.validate(path)?;
+        Ok(cell)
+    }
+
+    /// Reads and validates a description sent as JSON (a server's facts);
+    /// `shown` names it in errors.
+    pub fn from_json(
+        value: serde_json::Value,
+        shown: &str,
+    ) -> Result<CellDescription, DescriptionError> {
+        let cell: CellDescription =
+            serde_json::from_value(value).map_err(|e| DescriptionError::Parse {
+                path: shown.to_string(),
+                at: None,
+                span: None,
+                message: e.to_string(),
+            })?;
+        cell.validate(shown)?;
         Ok(cell)
     }
 
@@ -679,6 +764,11 @@ impl CellDescription {
             non_negative("placement sigma_xy_m", placement.sigma_xy_m)?;
             non_negative("placement sigma_yaw_deg", placement.sigma_yaw_deg)?;
         }
+        if self.kind == CellKind::Remote {
+            return Err(invalid(
+                "a remote cell's file has only `name`, `kind`, `address`, `token_file` and `connect_timeout_s`: its facts come from its server".to_string(),
+            ));
+        }
         if self.kind == CellKind::Scripted && self.script.is_none() {
             return Err(invalid(
                 "a scripted cell needs `script = \"FILE.json\"`".to_string(),
@@ -746,6 +836,58 @@ impl CellDescription {
         Ok(cell)
     }
 
+    /// Reads a cell file of any kind: a remote one gives its address (its
+    /// token file resolved against the file's folder), any other its
+    /// validated description.
+    ///
+    /// ```
+    /// use sigmatask::cell::description::{CellDescription, CellFile};
+    /// let dir = std::env::temp_dir().join("sigmatask-doc-remote");
+    /// std::fs::create_dir_all(&dir).unwrap();
+    /// let path = dir.join("remote.toml");
+    /// std::fs::write(&path, "kind = \"remote\"\naddress = \"127.0.0.1:7070\"\ntoken_file = \"t\"\n").unwrap();
+    /// let CellFile::Remote(remote) = CellDescription::load_file(&path, "remote.toml").unwrap() else { panic!() };
+    /// assert_eq!(remote.token_file, Some(dir.join("t")));
+    /// ```
+    pub fn load_file(path: &Path, shown: &str) -> Result<CellFile, DescriptionError> {
+        let text = std::fs::read_to_string(path).map_err(|source| DescriptionError::Read {
+            path: shown.to_string(),
+            source,
+        })?;
+        #[derive(Deserialize)]
+        struct Kind {
+            #[serde(default)]
+            kind: Option<String>,
+        }
+        let remote = toml::from_str::<Kind>(&text)
+            .ok()
+            .and_then(|k| k.kind)
+            .is_some_and(|k| k == "remote");
+        if !remote {
+            return CellDescription::load_as(path, shown).map(|d| CellFile::Local(Box::new(d)));
+        }
+        let mut remote: RemoteDescription =
+            toml::from_str(&text).map_err(|e| DescriptionError::Parse {
+                path: shown.to_string(),
+                at: e.span().map(|span| line_column(&text, span.start)),
+                span: e.span(),
+                message: e.message().to_string(),
+            })?;
+        if let (Some(token), Some(folder)) = (&remote.token_file, path.parent()) {
+            remote.token_file = Some(folder.join(token));
+        }
+        if !(remote.connect_timeout_s.is_finite() && remote.connect_timeout_s > 0.0) {
+            return Err(DescriptionError::Invalid {
+                path: shown.to_string(),
+                message: format!(
+                    "connect_timeout_s must be positive, found {}",
+                    remote.connect_timeout_s
+                ),
+            });
+        }
+        Ok(CellFile::Remote(remote))
+    }
+
     /// The camera with this name.
     pub fn camera(&self, name: &str) -> Option<&CameraDescription> {
         self.cameras.iter().find(|c| c.name == name)
@@ -774,7 +916,8 @@ mod tests {
         for entry in std::fs::read_dir(dir).expect("tasks/cells").flatten() {
             let path = entry.path();
             if path.extension().is_some_and(|e| e == "toml") {
-                CellDescription::load(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+                CellDescription::load_file(&path, &path.display().to_string())
+                    .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
             }
         }
     }

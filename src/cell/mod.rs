@@ -21,12 +21,16 @@
 pub mod description;
 pub mod faults;
 pub mod intercept;
+pub mod protocol;
 pub mod recorder;
+pub mod remote;
+pub mod safety;
 pub mod scripted;
+pub mod serve;
 pub mod sim;
 
 pub use crate::model::{FeatureGeometry, FeatureShape, Intrinsics, PartGeometry, Station};
-pub use description::{CellDescription, CellKind, DescriptionError};
+pub use description::{CellDescription, CellFile, CellKind, DescriptionError, RemoteDescription};
 
 /// Why a cell could not be opened from its description.
 #[derive(Debug, thiserror::Error)]
@@ -37,6 +41,9 @@ pub enum OpenError {
     /// The scripted cell's script could not be read.
     #[error(transparent)]
     Script(#[from] scripted::ScriptError),
+    /// The remote cell could not be reached or refused the session.
+    #[error(transparent)]
+    Remote(#[from] remote::ConnectError),
 }
 
 /// Opens the cell a description describes. `seed` seeds a simulated cell's
@@ -52,6 +59,15 @@ pub fn open(description: &CellDescription, seed: u64) -> Result<Box<dyn Cell>, O
             Ok(Box::new(scripted::ScriptedCell::load(script)?))
         }
         CellKind::Sim => Ok(Box::new(sim::SimCell::new(description, seed))),
+        CellKind::Remote => {
+            let remote = description.remote.as_ref().ok_or_else(|| {
+                OpenError::NotAvailable(
+                    "a remote cell is opened from its file (`kind = \"remote\"`, `address`)"
+                        .to_string(),
+                )
+            })?;
+            Ok(Box::new(remote::RemoteCell::connect(remote, Some(seed))?))
+        }
         CellKind::Hardware => Err(OpenError::NotAvailable(format!(
             "{} is hardware: the command line links no hardware driver; implement `sigmatask::cell::Cell` for your robot and run the task from Rust (see examples/)",
             description.name
@@ -329,6 +345,22 @@ pub enum CellError {
     #[error("device error: {message}")]
     Device {
         /// The device's message.
+        message: String,
+    },
+    /// A remote cell's server refused a message it could not read or
+    /// accept (a wrong token, a malformed line, an unknown op, another
+    /// session active).
+    #[error("the cell server refused the request: {message}")]
+    Protocol {
+        /// What the server said.
+        message: String,
+    },
+    /// The link to a remote cell failed (connection lost, no answer by the
+    /// call's deadline). The server stops the cell when the link drops, and
+    /// nothing is replayed: the run ends here.
+    #[error("the link to the cell failed: {message}")]
+    Link {
+        /// What happened.
         message: String,
     },
 }
