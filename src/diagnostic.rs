@@ -141,8 +141,82 @@ impl fmt::Display for Diagnostic {
 /// A diagnostic bound to its source text, in the form miette renders.
 struct Bound<'a> {
     diagnostic: &'a Diagnostic,
-    source: miette::NamedSource<String>,
+    source: &'a Indexed<'a>,
     elsewhere: Option<ElsewhereReport>,
+}
+
+/// A source with its line starts, computed once per rendering: miette reads
+/// a window of a few lines around each span instead of scanning the file
+/// from its start for each diagnostic (which made rendering n diagnostics of
+/// an n-line file quadratic). The window is cut at line starts and wide
+/// enough for the context miette asks for, and the contents it returns are
+/// shifted back, so the rendering is the same as over the whole file.
+struct Indexed<'a> {
+    name: &'a str,
+    text: &'a str,
+    /// The byte offset where each line starts (after `\n`, `\r\n`, or a lone
+    /// `\r`, as miette counts lines).
+    starts: Vec<usize>,
+}
+
+impl<'a> Indexed<'a> {
+    fn new(name: &'a str, text: &'a str) -> Indexed<'a> {
+        let bytes = text.as_bytes();
+        let mut starts = vec![0];
+        let mut i = 0;
+        while i < bytes.len() {
+            match bytes[i] {
+                b'\n' => starts.push(i + 1),
+                b'\r' if bytes.get(i + 1) == Some(&b'\n') => {
+                    starts.push(i + 2);
+                    i += 1;
+                }
+                b'\r' => starts.push(i + 1),
+                _ => {}
+            }
+            i += 1;
+        }
+        Indexed { name, text, starts }
+    }
+
+    /// The line (from 0) holding byte `offset`.
+    fn line_of(&self, offset: usize) -> usize {
+        self.starts
+            .partition_point(|&s| s <= offset)
+            .saturating_sub(1)
+    }
+}
+
+impl miette::SourceCode for Indexed<'_> {
+    fn read_span<'b>(
+        &'b self,
+        span: &miette::SourceSpan,
+        before: usize,
+        after: usize,
+    ) -> Result<Box<dyn miette::SpanContents<'b> + 'b>, miette::MietteError> {
+        let bytes = self.text.as_bytes();
+        let first = self.line_of(span.offset()).saturating_sub(before + 2);
+        let last = self.line_of(span.offset() + span.len()) + after + 3;
+        let from = self.starts[first];
+        let to = self.starts.get(last).copied().unwrap_or(bytes.len());
+        let window = &bytes[from..to];
+        let shifted = miette::SourceSpan::new((span.offset() - from).into(), span.len());
+        let inner = match miette::SourceCode::read_span(window, &shifted, before, after) {
+            Ok(inner) => inner,
+            // Out of the window (a span past the end): read the whole file.
+            Err(_) => return miette::SourceCode::read_span(bytes, span, before, after),
+        };
+        let data = inner.data();
+        let offset = data.as_ptr() as usize - bytes.as_ptr() as usize;
+        Ok(Box::new(miette::MietteSpanContents::new_named(
+            self.name.to_string(),
+            &bytes[offset..offset + data.len()],
+            miette::SourceSpan::new(offset.into(), data.len()),
+            inner.line() + first,
+            inner.column(),
+            inner.line_count() + first,
+        )))
+    }
 }
 
 impl fmt::Debug for Bound<'_> {
@@ -179,7 +253,7 @@ impl miette::Diagnostic for Bound<'_> {
     }
 
     fn source_code(&self) -> Option<&dyn miette::SourceCode> {
-        Some(&self.source)
+        Some(self.source)
     }
 
     fn related<'b>(&'b self) -> Option<Box<dyn Iterator<Item = &'b dyn miette::Diagnostic> + 'b>> {
@@ -189,7 +263,7 @@ impl miette::Diagnostic for Bound<'_> {
     }
 
     fn labels(&self) -> Option<Box<dyn Iterator<Item = miette::LabeledSpan> + '_>> {
-        let source_len = self.source.inner().len();
+        let source_len = self.source.text.len();
         Some(Box::new(self.diagnostic.labels.iter().map(move |label| {
             // A span past the end (an error at end of input) is clamped so
             // that miette can still point at the last line.
@@ -281,10 +355,11 @@ pub fn render(
         .with_width(width)
         .with_links(false);
     let mut out = String::new();
+    let indexed = Indexed::new(source_name, source);
     for diagnostic in diagnostics {
         let bound = Bound {
             diagnostic,
-            source: miette::NamedSource::new(source_name, source.to_string()),
+            source: &indexed,
             elsewhere: diagnostic.elsewhere.as_ref().map(|e| ElsewhereReport {
                 source: miette::NamedSource::new(&e.name, e.text.clone()),
                 span: e.span,

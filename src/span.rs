@@ -70,6 +70,43 @@ impl Span {
     }
 }
 
+/// The line starts of a source, computed once: the line of a span in
+/// O(log n) instead of a scan from the start (what keeps checking a file of
+/// n statements linear).
+#[derive(Debug, Clone)]
+pub struct Lines {
+    /// Byte offsets just after each `\n`.
+    newlines: Vec<usize>,
+}
+
+impl Lines {
+    /// Indexes `source`.
+    pub fn new(source: &str) -> Lines {
+        Lines {
+            newlines: source
+                .bytes()
+                .enumerate()
+                .filter(|&(_, b)| b == b'\n')
+                .map(|(i, _)| i)
+                .collect(),
+        }
+    }
+
+    /// The line (from 1) on which `span` starts: as [`Span::line_in`].
+    ///
+    /// ```
+    /// use sigmatask::span::{Lines, Span};
+    /// let source = "task\nab\ncd";
+    /// let lines = Lines::new(source);
+    /// for start in 0..source.len() {
+    ///     assert_eq!(lines.line_of(Span::new(start, start)), Span::new(start, start).line_in(source));
+    /// }
+    /// ```
+    pub fn line_of(&self, span: Span) -> usize {
+        self.newlines.partition_point(|&n| n < span.start) + 1
+    }
+}
+
 impl From<Span> for miette::SourceSpan {
     fn from(span: Span) -> Self {
         miette::SourceSpan::new(span.start.into(), span.len())

@@ -110,7 +110,7 @@ impl Checker<'_> {
         span: Span,
     ) -> Option<Expectation> {
         let text = self.source[span.start..span.end].trim().to_string();
-        let line = span.line_in(self.source);
+        let line = self.lines.line_of(span);
         let min_pass_rate = match &expect.rate {
             None => None,
             Some(q) => match units::percent(q, "the pass rate") {

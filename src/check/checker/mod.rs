@@ -29,6 +29,7 @@ struct Slot {
 
 struct Checker<'a> {
     source: &'a str,
+    lines: crate::span::Lines,
     facts: &'a CellFacts,
     diagnostics: Vec<Diagnostic>,
     parts: Vec<Part>,
@@ -48,6 +49,7 @@ struct Checker<'a> {
 pub(super) fn check(file: &ast::TaskFile, source: &str, facts: &CellFacts) -> Checked {
     let mut checker = Checker {
         source,
+        lines: crate::span::Lines::new(source),
         facts,
         diagnostics: Vec::new(),
         parts: Vec::new(),

@@ -62,7 +62,7 @@ impl Checker<'_> {
 
     pub(super) fn step(&mut self, statement: &ast::Statement) {
         let before = self.flow.snapshot();
-        let line = statement.span.line_in(self.source);
+        let line = self.lines.line_of(statement.span);
         let span = statement.span;
         let kind = match &statement.kind {
             StatementKind::Calibrate { camera, options } => self.calibrate(camera, options),
