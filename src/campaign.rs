@@ -303,15 +303,16 @@ pub fn summarize(records: &[TrialRecord]) -> Vec<Summary> {
         .collect()
 }
 
-/// The summary table, one row per variant, then the paired speed-ups of
-/// every variant against the first.
+/// The summary table, one row per variant (its success rate with the 95 %
+/// Clopper–Pearson interval), then the paired speed-ups of every variant
+/// against the first.
 pub fn table(summaries: &[Summary]) -> String {
     let f = |v: Option<f64>, digits: usize| {
         v.map_or_else(|| "—".to_string(), |x| format!("{x:.digits$}"))
     };
     let mut out = format!(
-        "{:<28} {:>9} {:>16} {:>11} {:>11} {:>9} {:>7}\n",
-        "variant", "success", "search s", "predicted", "bound s", "÷ bound", "σ1/σ2"
+        "{:<28} {:>9} {:>13} {:>16} {:>11} {:>11} {:>9} {:>7}\n",
+        "variant", "success", "95% CI", "search s", "predicted", "bound s", "÷ bound", "σ1/σ2"
     );
     for s in summaries {
         let time = match (s.search_time_mean_s, s.search_time_std_s) {
@@ -319,10 +320,12 @@ pub fn table(summaries: &[Summary]) -> String {
             (Some(m), None) => format!("{m:.1}"),
             _ => "—".to_string(),
         };
+        let (lo, hi) = crate::stats::clopper_pearson(s.successes as u64, s.trials as u64, 0.95);
         out.push_str(&format!(
-            "{:<28} {:>9} {:>16} {:>11} {:>11} {:>9} {:>7}\n",
+            "{:<28} {:>9} {:>13} {:>16} {:>11} {:>11} {:>9} {:>7}\n",
             s.variant,
             format!("{}/{}", s.successes, s.trials),
+            format!("{:.1}–{:.1}%", lo * 100.0, hi * 100.0),
             time,
             f(s.predicted_mean_s, 1),
             f(s.lower_bound_mean_s, 1),

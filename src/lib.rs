@@ -51,6 +51,7 @@ pub mod plan;
 pub mod record;
 pub mod search;
 pub mod span;
+pub mod stats;
 pub mod suggest;
 pub mod syntax;
 

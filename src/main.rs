@@ -82,7 +82,11 @@ enum Command {
     ///
     /// Prints one line per expectation with its pass count, then
     /// `N passed, M failed`. An expectation passes when it holds in every
-    /// run, or in the share of runs its `in P% of runs` asks for.
+    /// run; one with `in P% of runs` (P < 100) passes when the runs show its
+    /// rate is at least P: the 95 % Clopper–Pearson interval's lower bound
+    /// reaches P. It fails when the upper bound is below P, and is otherwise
+    /// OPEN (not passed), with the number of runs that would show it. Exit
+    /// status 0 only when every expectation passed.
     Test {
         /// Task files or folders (searched for `*.task`).
         #[arg(default_value = "tests/data/exec")]
@@ -433,7 +437,7 @@ fn test(paths: &[PathBuf], runs: u64, seed: u64, cancel: &CancelToken) -> ExitCo
         return ExitCode::from(2);
     }
     let runs = runs.max(1);
-    let (mut passed, mut failed) = (0usize, 0usize);
+    let (mut passed, mut failed, mut undecided) = (0usize, 0usize, 0usize);
     for file in &files {
         let shown = file.display().to_string();
         let prepared = match prepare(file, None) {
@@ -481,24 +485,54 @@ fn test(paths: &[PathBuf], runs: u64, seed: u64, cancel: &CancelToken) -> ExitCo
             let held = traces
                 .iter()
                 .filter(|t| t.expectations.get(i).is_some_and(|e| e.passed))
-                .count();
-            let needed = expectation.min_pass_rate.unwrap_or(1.0);
-            let pass = held as f64 >= needed * runs as f64 - 1e-9;
-            let rate = expectation
-                .min_pass_rate
-                .map(|r| format!(" (needs {:.0}%)", r * 100.0))
-                .unwrap_or_default();
-            outln!(
-                "{}  {shown}:{}  {}   {held}/{runs} runs{rate}",
-                if pass { "PASS" } else { "FAIL" },
-                expectation.line,
-                expectation.text
-            );
-            if pass { passed += 1 } else { failed += 1 }
+                .count() as u64;
+            let head = format!("{shown}:{}  {}", expectation.line, expectation.text);
+            match expectation.min_pass_rate.filter(|&rate| rate < 1.0) {
+                // Every run (no rate, or 100 %): a count, not an estimate.
+                None => {
+                    let pass = held == runs;
+                    outln!(
+                        "{}  {head}   {held}/{runs} runs",
+                        if pass { "PASS" } else { "FAIL" }
+                    );
+                    if pass { passed += 1 } else { failed += 1 }
+                }
+                Some(rate) => {
+                    let (lo, hi) = sigmatask::stats::clopper_pearson(held, runs, 0.95);
+                    let evidence = format!(
+                        "{held}/{runs} runs, rate {:.1}–{:.1}% (95% Clopper–Pearson), needs {:.0}%",
+                        lo * 100.0,
+                        hi * 100.0,
+                        rate * 100.0
+                    );
+                    match sigmatask::stats::verdict(held, runs, rate, 0.95) {
+                        sigmatask::stats::Verdict::Shown => {
+                            outln!("PASS  {head}   {evidence}");
+                            passed += 1;
+                        }
+                        sigmatask::stats::Verdict::Refuted => {
+                            outln!("FAIL  {head}   {evidence}");
+                            failed += 1;
+                        }
+                        sigmatask::stats::Verdict::Undecided { more_runs } => {
+                            let more = more_runs.map_or_else(
+                                || "more runs than this can make".to_string(),
+                                |m| format!("{} runs, all passing, would show it", runs + m),
+                            );
+                            outln!("OPEN  {head}   {evidence}: not shown; {more}");
+                            undecided += 1;
+                        }
+                    }
+                }
+            }
         }
     }
-    outln!("{passed} passed, {failed} failed");
-    if failed == 0 {
+    if undecided > 0 {
+        outln!("{passed} passed, {failed} failed, {undecided} not shown by the runs (not passed)");
+    } else {
+        outln!("{passed} passed, {failed} failed");
+    }
+    if failed == 0 && undecided == 0 {
         ExitCode::SUCCESS
     } else {
         ExitCode::from(1)

@@ -213,6 +213,7 @@ fn the_layers_depend_only_downwards_and_never_in_a_cycle() {
     // Each module and what it may name; anything else is a violation.
     let allowed: &[(&str, &[&str])] = &[
         ("span", &[]),
+        ("stats", &[]),
         ("suggest", &[]),
         ("model", &[]),
         ("belief", &[]),
@@ -239,7 +240,7 @@ fn the_layers_depend_only_downwards_and_never_in_a_cycle() {
             ],
         ),
         ("calibration", &["cell", "estimate", "record"]),
-        ("campaign", &["exec", "record"]),
+        ("campaign", &["exec", "record", "stats"]),
         ("plot", &["exec", "campaign", "record"]),
     ];
     let mut violations = Vec::new();

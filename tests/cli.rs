@@ -268,3 +268,22 @@ fn ctrl_c_cancels_a_run_exits_130_and_writes_the_partial_trace() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_rate_passes_only_when_the_runs_show_it() {
+    let (code, out, _) = sigmatask(&["test", "tests/data/rates/locate_99.task", "--runs", "10"]);
+    assert_eq!(code, 1, "{out}");
+    assert!(out.contains("OPEN"), "{out}");
+    assert!(out.contains("10/10 runs, rate 69.2–100.0%"), "{out}");
+    assert!(
+        out.contains("368 runs, all passing, would show it"),
+        "{out}"
+    );
+    assert!(!out.contains("PASS"), "{out}");
+    let (code, out, _) = sigmatask(&["test", "tests/data/rates/locate_99.task", "--runs", "368"]);
+    assert_eq!(code, 0, "{out}");
+    assert!(
+        out.contains("PASS") && out.contains("368/368 runs"),
+        "{out}"
+    );
+}
