@@ -177,7 +177,8 @@ pub fn variants(source: &str, vary: &[(String, Vec<String>)]) -> Result<Vec<Vari
 }
 
 /// One trial of a campaign: a JSON line.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct TrialRecord {
     /// The variant's name.
     pub variant: String,
@@ -197,6 +198,9 @@ pub struct TrialRecord {
     pub sigma_ratio: Option<f64>,
     /// Cell time of the whole run (s).
     pub cell_time_s: f64,
+    /// The verb of the step a cell fault ended, if one did.
+    #[serde(default)]
+    pub fault_step: Option<String>,
 }
 
 impl TrialRecord {
@@ -220,8 +224,161 @@ impl TrialRecord {
             lower_bound_s: insert.and_then(|i| i.lower_bound_s()),
             sigma_ratio: insert.and_then(|i| i.sigma_ratio),
             cell_time_s: trace.steps.iter().map(|s| s.cell_time_s).sum(),
+            fault_step: trace
+                .steps
+                .iter()
+                .find(|s| matches!(s.outcome, StepOutcome::CellFault { .. }))
+                .map(|s| s.verb.to_string()),
         }
     }
+}
+
+/// The first line of a campaign's JSON lines: what the trials are of.
+/// `--resume` and `summarize` accept only files whose fingerprints agree.
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Header {
+    /// The format of the file (1).
+    pub format: u32,
+    /// The task file, as given.
+    pub task: String,
+    /// A hash of every variant's source, the cell's description and the
+    /// fault probability: equal fingerprints, same campaign.
+    pub fingerprint: String,
+    /// The variants, in order.
+    pub variants: Vec<String>,
+    /// The cell's name.
+    pub cell: String,
+    /// The seed of trial 0.
+    pub seed: u64,
+    /// Trials per variant.
+    pub trials: u64,
+    /// The probability of an injected fault per cell call.
+    pub faults: Option<f64>,
+    /// The shard `(index, count)` this file holds, if one.
+    pub shard: Option<(u64, u64)>,
+}
+
+/// The format [`Header::format`] this build writes and reads.
+pub const FORMAT: u32 = 1;
+
+/// One line of a campaign file.
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
+#[serde(untagged)]
+pub enum Line {
+    /// `{"header": {…}}`, the first line.
+    Header {
+        /// The header.
+        header: Header,
+    },
+    /// A finished trial.
+    Trial(TrialRecord),
+}
+
+/// FNV-1a (64 bits) of the parts, each ended by a 0 byte: stable across
+/// builds and platforms, unlike `std`'s hasher.
+///
+/// ```
+/// use sigmatask::campaign::fingerprint;
+/// assert_eq!(fingerprint(&["a", "b"]), fingerprint(&["a", "b"]));
+/// assert_ne!(fingerprint(&["ab", ""]), fingerprint(&["a", "b"]));
+/// ```
+pub fn fingerprint(parts: &[&str]) -> String {
+    let mut hash: u64 = 0xcbf2_9ce4_8422_2325;
+    for part in parts {
+        for byte in part.bytes().chain(std::iter::once(0)) {
+            hash ^= u64::from(byte);
+            hash = hash.wrapping_mul(0x0000_0100_0000_01b3);
+        }
+    }
+    format!("{hash:016x}")
+}
+
+/// A campaign file read back.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Runs {
+    /// Its header.
+    pub header: Header,
+    /// Its trials, in file order.
+    pub trials: Vec<TrialRecord>,
+    /// The length of the file's complete lines (bytes): a last line cut off
+    /// by a kill ends there.
+    pub complete_bytes: usize,
+}
+
+/// Reads a campaign file: a header line, then one trial per line. A last
+/// line without its newline (a process killed while writing it) is left
+/// out; any other unreadable line is an error naming its line.
+pub fn read_runs(text: &str) -> Result<Runs, String> {
+    let mut header = None;
+    let mut trials = Vec::new();
+    let mut complete_bytes = 0;
+    for (number, line) in text.split_inclusive('\n').enumerate() {
+        if !line.ends_with('\n') {
+            break;
+        }
+        complete_bytes += line.len();
+        if line.trim().is_empty() {
+            continue;
+        }
+        let parsed: Line = serde_json::from_str(line)
+            .map_err(|e| format!("line {}: not a campaign record: {e}", number + 1))?;
+        match (parsed, &header) {
+            (Line::Header { header: h }, None) if number == 0 => {
+                if h.format != FORMAT {
+                    return Err(format!(
+                        "format {} (this build reads format {FORMAT})",
+                        h.format
+                    ));
+                }
+                header = Some(h);
+            }
+            (Line::Header { .. }, _) => {
+                return Err(format!(
+                    "line {}: a header after the first line",
+                    number + 1
+                ));
+            }
+            (Line::Trial(_), None) => {
+                return Err("the first line is not a campaign header".to_string());
+            }
+            (Line::Trial(trial), Some(_)) => trials.push(trial),
+        }
+    }
+    let header = header.ok_or_else(|| "no campaign header".to_string())?;
+    Ok(Runs {
+        header,
+        trials,
+        complete_bytes,
+    })
+}
+
+/// Puts records in the order a single run writes its table from: variant
+/// by variant (in the header's order), seed by seed; a second record of
+/// the same trial is dropped.
+pub fn in_order(mut records: Vec<TrialRecord>, variants: &[String]) -> Vec<TrialRecord> {
+    let rank = |r: &TrialRecord| {
+        variants
+            .iter()
+            .position(|v| *v == r.variant)
+            .unwrap_or(usize::MAX)
+    };
+    records.sort_by(|a, b| (rank(a), a.seed).cmp(&(rank(b), b.seed)));
+    records.dedup_by(|a, b| a.variant == b.variant && a.seed == b.seed);
+    records
+}
+
+/// How many trials a cell fault ended, per step verb, most first.
+pub fn faults_by_step(records: &[TrialRecord]) -> Vec<(String, usize)> {
+    let mut counts: Vec<(String, usize)> = Vec::new();
+    for step in records.iter().filter_map(|r| r.fault_step.as_ref()) {
+        match counts.iter_mut().find(|(s, _)| s == step) {
+            Some((_, n)) => *n += 1,
+            None => counts.push((step.clone(), 1)),
+        }
+    }
+    counts.sort_by(|a, b| b.1.cmp(&a.1).then_with(|| a.0.cmp(&b.0)));
+    counts
 }
 
 /// A variant's figures.
@@ -264,7 +421,8 @@ fn std(values: &[f64]) -> Option<f64> {
 /// ```
 /// use sigmatask::campaign::{summarize, TrialRecord};
 /// let trial = |t: f64| TrialRecord { variant: "v".into(), seed: 0, succeeded: true, failure: None,
-///     search_time_s: Some(t), predicted_s: Some(2.0), lower_bound_s: Some(1.0), sigma_ratio: Some(3.0), cell_time_s: 10.0 };
+///     search_time_s: Some(t), predicted_s: Some(2.0), lower_bound_s: Some(1.0), sigma_ratio: Some(3.0), cell_time_s: 10.0,
+///     fault_step: None };
 /// let s = &summarize(&[trial(1.0), trial(3.0)])[0];
 /// assert_eq!((s.trials, s.successes), (2, 2));
 /// assert_eq!(s.search_time_mean_s, Some(2.0));

@@ -77,6 +77,10 @@ enum Command {
         /// Draw the beliefs of every step (and the search) as SVG here.
         #[arg(long)]
         plot: Option<PathBuf>,
+        /// Fail each cell call with this probability (seeded by `--seed`),
+        /// with an error of the kind such a call meets on hardware.
+        #[arg(long, value_name = "P")]
+        faults: Option<f64>,
     },
     /// Run every task's expectations over seeded runs.
     ///
@@ -140,6 +144,31 @@ enum Command {
         /// A cell description to run in, instead of the task's own.
         #[arg(long)]
         cell: Option<PathBuf>,
+        /// Draw the search times of the variants side by side as SVG here.
+        #[arg(long)]
+        plot: Option<PathBuf>,
+        /// Append to `--json`'s file only the trials it lacks (the file must
+        /// be of the same task, variants, cell, seeds and faults).
+        #[arg(long)]
+        resume: bool,
+        /// Run only the trials whose index is I mod N (`I/N`, from 0), on
+        /// the seeds a single run gives them; merge with `summarize`.
+        #[arg(long, value_name = "I/N")]
+        shard: Option<String>,
+        /// Fail each cell call with this probability (seeded by each
+        /// trial's seed); the summary counts the faults per step.
+        #[arg(long, value_name = "P")]
+        faults: Option<f64>,
+    },
+    /// Merge campaign files (shards, resumed runs) and print the table a
+    /// single run prints.
+    ///
+    /// Exit status: 0 when every trial succeeded, 1 otherwise, 2 when the
+    /// files cannot be read or are of different campaigns.
+    Summarize {
+        /// The JSON lines files of `campaign --json`.
+        #[arg(required = true)]
+        files: Vec<PathBuf>,
         /// Draw the search times of the variants side by side as SVG here.
         #[arg(long)]
         plot: Option<PathBuf>,
@@ -219,12 +248,16 @@ fn main() -> ExitCode {
             seed,
             json,
             plot,
+            faults,
         } => run(
             &file,
             cell.as_deref(),
             seed,
-            json.as_deref(),
-            plot.as_deref(),
+            Outputs {
+                json: json.as_deref(),
+                plot: plot.as_deref(),
+            },
+            faults,
             &cancel,
         ),
         Command::Test { paths, runs, seed } => test(&paths, runs, seed, &cancel),
@@ -238,6 +271,9 @@ fn main() -> ExitCode {
             seed,
             cell,
             plot,
+            resume,
+            shard,
+            faults,
         } => campaign(&CampaignArgs {
             file: &file,
             trials,
@@ -247,8 +283,12 @@ fn main() -> ExitCode {
             seed,
             cell: cell.as_deref(),
             plot: plot.as_deref(),
+            resume,
+            shard: shard.as_deref(),
+            faults,
             cancel: &cancel,
         }),
+        Command::Summarize { files, plot } => summarize(&files, plot.as_deref()),
         Command::Schema { protocol } => {
             if protocol {
                 out!("{}", sigmatask::cell::protocol::json_schema());
@@ -325,13 +365,21 @@ fn refuse_unrunnable(
 }
 
 /// One run of a checked task in a cell opened from its description with
-/// `seed`.
+/// `seed`; with `faults`, each cell call fails with that probability
+/// (seeded by `seed`).
 fn run_once(
     compiled: &sigmatask::Compiled,
     seed: u64,
     cancel: &CancelToken,
+    faults: Option<f64>,
 ) -> Result<Trace, String> {
-    let mut cell = sigmatask::cell::open(&compiled.cell, seed).map_err(|e| e.to_string())?;
+    let cell = sigmatask::cell::open(&compiled.cell, seed).map_err(|e| e.to_string())?;
+    let mut cell: Box<dyn sigmatask::Cell> = match faults {
+        Some(p) if p > 0.0 => {
+            Box::new(sigmatask::cell::faults::FaultInjector::new(cell).random(p, seed))
+        }
+        _ => cell,
+    };
     let config = ExecConfig {
         seed,
         cancel: cancel.clone(),
@@ -348,25 +396,112 @@ fn write_svg(path: &Path, svg: Result<String, String>) -> Result<(), ExitCode> {
         eprintln!("error: cannot draw {}: {message}", path.display());
         ExitCode::from(2)
     })?;
-    std::fs::write(path, svg).map_err(|error| {
+    write_file(path, svg.as_bytes())
+}
+
+/// Where a command writes its results.
+#[derive(Clone, Copy, Default)]
+struct Outputs<'a> {
+    json: Option<&'a Path>,
+    plot: Option<&'a Path>,
+}
+
+/// A sibling of `path` for writing it: in the same folder, so that the
+/// rename is atomic.
+fn temporary(path: &Path, purpose: &str) -> PathBuf {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    path.with_file_name(format!(".{name}.{purpose}.{}", std::process::id()))
+}
+
+/// Checks, before anything moves, that `path` can be written: its folder
+/// exists and takes a new file. Exit status 2 otherwise.
+fn check_output(path: &Path) -> Result<(), ExitCode> {
+    let refuse = |why: String| {
+        eprintln!(
+            "error: cannot write {}: {why} (checked before anything ran)",
+            path.display()
+        );
+        ExitCode::from(2)
+    };
+    if path.is_dir() {
+        return Err(refuse("it is a folder".to_string()));
+    }
+    let folder = match path.parent() {
+        Some(folder) if !folder.as_os_str().is_empty() => folder,
+        _ => Path::new("."),
+    };
+    if !folder.is_dir() {
+        return Err(refuse(format!("there is no folder {}", folder.display())));
+    }
+    let probe = temporary(path, "check");
+    match std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(&probe)
+    {
+        Ok(_) => {
+            let _ = std::fs::remove_file(&probe);
+            Ok(())
+        }
+        Err(error) => Err(refuse(error.to_string())),
+    }
+}
+
+/// Writes a whole file atomically: a temporary file in the same folder,
+/// flushed to disk, then renamed over `path`; a process killed meanwhile
+/// leaves the old file or the new one, never a torn one.
+fn write_file(path: &Path, bytes: &[u8]) -> Result<(), ExitCode> {
+    use std::io::Write as _;
+    let temporary = temporary(path, "tmp");
+    let written = std::fs::File::create(&temporary)
+        .and_then(|mut file| {
+            file.write_all(bytes)?;
+            file.sync_all()
+        })
+        .and_then(|()| std::fs::rename(&temporary, path));
+    written.map_err(|error| {
+        let _ = std::fs::remove_file(&temporary);
         eprintln!("error: cannot write {}: {error}", path.display());
         ExitCode::from(2)
     })
+}
+
+/// A fault probability in [0, 1].
+fn check_faults(faults: Option<f64>) -> Result<(), ExitCode> {
+    match faults {
+        Some(p) if !(0.0..=1.0).contains(&p) => {
+            eprintln!("error: --faults {p}: a probability is between 0 and 1");
+            Err(ExitCode::from(2))
+        }
+        _ => Ok(()),
+    }
 }
 
 fn run(
     file: &Path,
     cell: Option<&Path>,
     seed: u64,
-    json: Option<&Path>,
-    plot: Option<&Path>,
+    outputs: Outputs<'_>,
+    faults: Option<f64>,
     cancel: &CancelToken,
 ) -> ExitCode {
+    let Outputs { json, plot } = outputs;
+    for path in [json, plot].into_iter().flatten() {
+        if let Err(code) = check_output(path) {
+            return code;
+        }
+    }
+    if let Err(code) = check_faults(faults) {
+        return code;
+    }
     let prepared = match prepare(file, cell) {
         Ok(p) => p,
         Err(code) => return code,
     };
-    let trace = match run_once(&prepared, seed, cancel) {
+    let trace = match run_once(&prepared, seed, cancel, faults) {
         Ok(trace) => trace,
         Err(message) => {
             eprintln!("error: {message}");
@@ -380,10 +515,9 @@ fn run(
         return code;
     }
     if let Some(path) = json
-        && let Err(error) = std::fs::write(path, trace.to_json())
+        && let Err(code) = write_file(path, trace.to_json().as_bytes())
     {
-        eprintln!("error: cannot write {}: {error}", path.display());
-        return ExitCode::from(2);
+        return code;
     }
     let verdict = match trace.outcome {
         RunOutcome::Succeeded => "succeeded",
@@ -450,12 +584,12 @@ fn test(paths: &[PathBuf], runs: u64, seed: u64, cancel: &CancelToken) -> ExitCo
         };
         let traces: Vec<Result<Trace, String>> = if one_session_at_a_time(&prepared) {
             (0..runs)
-                .map(|i| run_once(&prepared, seed + i, cancel))
+                .map(|i| run_once(&prepared, seed + i, cancel, None))
                 .collect()
         } else {
             (0..runs)
                 .into_par_iter()
-                .map(|i| run_once(&prepared, seed + i, cancel))
+                .map(|i| run_once(&prepared, seed + i, cancel, None))
                 .collect()
         };
         let traces: Vec<Trace> = match traces.into_iter().collect() {
@@ -563,9 +697,8 @@ fn calibrate(pairs: &Path, out: Option<&Path>) -> ExitCode {
     out!("{}", result.toml());
     if let Some(path) = out {
         let json = serde_json::to_string_pretty(&result).unwrap_or_default();
-        if let Err(error) = std::fs::write(path, json) {
-            eprintln!("error: cannot write {}: {error}", path.display());
-            return ExitCode::from(2);
+        if let Err(code) = write_file(path, json.as_bytes()) {
+            return code;
         }
     }
     ExitCode::SUCCESS
@@ -580,22 +713,39 @@ struct CampaignArgs<'a> {
     seed: u64,
     cell: Option<&'a Path>,
     plot: Option<&'a Path>,
+    resume: bool,
+    shard: Option<&'a str>,
+    faults: Option<f64>,
     cancel: &'a CancelToken,
 }
 
-fn campaign(args: &CampaignArgs<'_>) -> ExitCode {
-    let source = match std::fs::read_to_string(args.file) {
-        Ok(source) => source,
-        Err(error) => {
-            eprintln!("error: cannot read {}: {error}", args.file.display());
-            return ExitCode::from(2);
+/// `I/N` with `I < N`.
+fn parse_shard(spec: &str) -> Result<(u64, u64), ExitCode> {
+    let parsed = spec
+        .split_once('/')
+        .and_then(|(i, n)| Some((i.trim().parse::<u64>().ok()?, n.trim().parse::<u64>().ok()?)));
+    match parsed {
+        Some((i, n)) if n > 0 && i < n => Ok((i, n)),
+        _ => {
+            eprintln!("error: --shard {spec}: expected I/N with 0 ≤ I < N (e.g. 0/4)");
+            Err(ExitCode::from(2))
         }
-    };
+    }
+}
+
+/// The campaign's variants, each compiled and preflighted.
+fn campaign_variants(
+    args: &CampaignArgs<'_>,
+) -> Result<Vec<(String, sigmatask::Compiled)>, ExitCode> {
+    let source = std::fs::read_to_string(args.file).map_err(|error| {
+        eprintln!("error: cannot read {}: {error}", args.file.display());
+        ExitCode::from(2)
+    })?;
     let mut vary = Vec::new();
     for spec in args.vary {
         let Some((key, values)) = spec.split_once('=') else {
             eprintln!("error: `--vary {spec}`: expected KEY=V1,V2");
-            return ExitCode::from(2);
+            return Err(ExitCode::from(2));
         };
         vary.push((
             key.trim().to_string(),
@@ -606,40 +756,189 @@ fn campaign(args: &CampaignArgs<'_>) -> ExitCode {
                 .collect::<Vec<_>>(),
         ));
     }
-    let variants = match sigmatask::campaign::variants(&source, &vary) {
-        Ok(v) => v,
-        Err(message) => {
-            eprintln!("error: {message}");
-            return ExitCode::from(2);
-        }
-    };
+    let variants = sigmatask::campaign::variants(&source, &vary).map_err(|message| {
+        eprintln!("error: {message}");
+        ExitCode::from(2)
+    })?;
     let shown = args.file.display().to_string();
     let mut prepared = Vec::new();
     for variant in &variants {
         let compiled = sigmatask::compile_in(&variant.source, Some(args.file), args.cell);
         let header = format!("variant {}:", variant.name);
-        if let Err(code) = refuse_unrunnable(&compiled, &shown, &variant.source, Some(&header)) {
-            return code;
-        }
+        refuse_unrunnable(&compiled, &shown, &variant.source, Some(&header))?;
         prepared.push((variant.name.clone(), compiled));
     }
+    Ok(prepared)
+}
+
+/// The header of this campaign's file: what makes two files of one
+/// campaign (every variant's source, the cell's facts, the faults).
+fn campaign_header(
+    args: &CampaignArgs<'_>,
+    prepared: &[(String, sigmatask::Compiled)],
+    shard: Option<(u64, u64)>,
+) -> sigmatask::campaign::Header {
+    let mut parts: Vec<String> = Vec::new();
+    for (name, compiled) in prepared {
+        parts.push(name.clone());
+        parts.push(format!("{:?}", compiled.task));
+        parts.push(serde_json::to_string(&compiled.cell).unwrap_or_default());
+    }
+    parts.push(format!("{:?}", args.faults));
+    let parts: Vec<&str> = parts.iter().map(String::as_str).collect();
+    sigmatask::campaign::Header {
+        format: sigmatask::campaign::FORMAT,
+        task: args.file.display().to_string(),
+        fingerprint: sigmatask::campaign::fingerprint(&parts),
+        variants: prepared.iter().map(|(n, _)| n.clone()).collect(),
+        cell: prepared
+            .first()
+            .map(|(_, c)| c.cell.name.clone())
+            .unwrap_or_default(),
+        seed: args.seed,
+        trials: args.trials.max(1),
+        faults: args.faults,
+        shard,
+    }
+}
+
+/// Opens the campaign file: a new one with its header, or (resuming) the
+/// existing one cut to its complete lines, with the trials it holds.
+fn open_runs(
+    path: &Path,
+    header: &sigmatask::campaign::Header,
+    resume: bool,
+) -> Result<(std::fs::File, Vec<sigmatask::campaign::TrialRecord>), ExitCode> {
+    use std::io::Write as _;
+    let fail = |error: String| {
+        eprintln!("error: {}: {error}", path.display());
+        ExitCode::from(2)
+    };
+    if resume && path.exists() {
+        let text = std::fs::read_to_string(path).map_err(|e| fail(e.to_string()))?;
+        let runs = sigmatask::campaign::read_runs(&text).map_err(&fail)?;
+        let theirs = &runs.header;
+        if theirs.fingerprint != header.fingerprint
+            || theirs.seed != header.seed
+            || theirs.trials != header.trials
+            || theirs.shard != header.shard
+        {
+            return Err(fail(format!(
+                "written for another campaign (fingerprint {}, seed {}, {} trials, shard {:?}); this one is {}, seed {}, {} trials, shard {:?}: same task, variants, cell and faults are needed to resume",
+                theirs.fingerprint,
+                theirs.seed,
+                theirs.trials,
+                theirs.shard,
+                header.fingerprint,
+                header.seed,
+                header.trials,
+                header.shard
+            )));
+        }
+        let file = std::fs::OpenOptions::new()
+            .write(true)
+            .open(path)
+            .and_then(|file| {
+                file.set_len(runs.complete_bytes as u64)?;
+                Ok(file)
+            })
+            .map_err(|e| fail(e.to_string()))?;
+        let mut file = file;
+        std::io::Seek::seek(&mut file, std::io::SeekFrom::End(0))
+            .map_err(|e| fail(e.to_string()))?;
+        return Ok((file, runs.trials));
+    }
+    let line = serde_json::to_string(&sigmatask::campaign::Line::Header {
+        header: header.clone(),
+    })
+    .map_err(|e| fail(e.to_string()))?;
+    let mut file = std::fs::File::create(path).map_err(|e| fail(e.to_string()))?;
+    file.write_all(format!("{line}\n").as_bytes())
+        .and_then(|()| file.flush())
+        .map_err(|e| fail(e.to_string()))?;
+    Ok((file, Vec::new()))
+}
+
+fn campaign(args: &CampaignArgs<'_>) -> ExitCode {
+    use std::io::Write as _;
+    use std::sync::Mutex;
+    use std::sync::atomic::{AtomicBool, Ordering};
+    if let Err(code) = check_faults(args.faults) {
+        return code;
+    }
+    for path in [args.plot, args.json.filter(|_| !args.resume)]
+        .into_iter()
+        .flatten()
+    {
+        if let Err(code) = check_output(path) {
+            return code;
+        }
+    }
+    if args.resume && args.json.is_none() {
+        eprintln!("error: --resume needs --json FILE, the file to complete");
+        return ExitCode::from(2);
+    }
+    let shard = match args.shard.map(parse_shard).transpose() {
+        Ok(shard) => shard,
+        Err(code) => return code,
+    };
+    let prepared = match campaign_variants(args) {
+        Ok(prepared) => prepared,
+        Err(code) => return code,
+    };
+    let header = campaign_header(args, &prepared, shard);
+    let (file, earlier) = match args.json {
+        Some(path) => match open_runs(path, &header, args.resume) {
+            Ok((file, earlier)) => (Some(file), earlier),
+            Err(code) => return code,
+        },
+        None => (None, Vec::new()),
+    };
+    let done: std::collections::HashSet<(&str, u64)> = earlier
+        .iter()
+        .map(|r| (r.variant.as_str(), r.seed))
+        .collect();
+    let trials = header.trials;
     let jobs: Vec<(usize, u64)> = (0..prepared.len())
-        .flat_map(|v| (0..args.trials.max(1)).map(move |i| (v, i)))
+        .flat_map(|v| (0..trials).map(move |i| (v, i)))
+        .enumerate()
+        .filter(|(k, _)| shard.is_none_or(|(i, n)| *k as u64 % n == i))
+        .map(|(_, job)| job)
+        .filter(|&(v, i)| !done.contains(&(prepared[v].0.as_str(), args.seed + i)))
         .collect();
     let bar = indicatif::ProgressBar::new(jobs.len() as u64);
     if !std::io::stderr().is_terminal() {
         bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
     }
+    let file = Mutex::new(file);
+    let write_failed = Mutex::new(None::<String>);
+    let stop = AtomicBool::new(false);
     let work = || {
         jobs.par_iter()
             .map(|&(v, i)| {
+                if args.cancel.is_cancelled() || stop.load(Ordering::SeqCst) {
+                    return Ok(None);
+                }
                 let (name, task) = &prepared[v];
-                let outcome = run_once(task, args.seed + i, args.cancel)
-                    .map(|trace| sigmatask::campaign::TrialRecord::of(name, &trace));
+                let trace = run_once(task, args.seed + i, args.cancel, args.faults)?;
                 bar.inc(1);
-                outcome
+                if trace.outcome == RunOutcome::Cancelled {
+                    return Ok(None); // not finished: --resume runs it again
+                }
+                let record = sigmatask::campaign::TrialRecord::of(name, &trace);
+                let mut file = file.lock().unwrap_or_else(|e| e.into_inner());
+                if let Some(out) = file.as_mut() {
+                    let line = serde_json::to_string(&record).unwrap_or_default() + "\n";
+                    if let Err(error) = out.write_all(line.as_bytes()).and_then(|()| out.flush()) {
+                        stop.store(true, Ordering::SeqCst);
+                        *write_failed.lock().unwrap_or_else(|e| e.into_inner()) =
+                            Some(error.to_string());
+                        return Ok(None);
+                    }
+                }
+                Ok(Some(record))
             })
-            .collect::<Vec<_>>()
+            .collect::<Vec<Result<Option<sigmatask::campaign::TrialRecord>, String>>>()
     };
     let workers = if prepared.iter().any(|(_, c)| one_session_at_a_time(c)) {
         Some(1)
@@ -660,37 +959,87 @@ fn campaign(args: &CampaignArgs<'_>) -> ExitCode {
         None => work(),
     };
     bar.finish_and_clear();
-    let records: Vec<sigmatask::campaign::TrialRecord> = match results.into_iter().collect() {
-        Ok(records) => records,
-        Err(message) => {
-            eprintln!("error: {message}");
-            return ExitCode::from(2);
-        }
-    };
-    if let Some(path) = args.json {
-        let lines: String = records
-            .iter()
-            .filter_map(|r| serde_json::to_string(r).ok())
-            .map(|l| l + "\n")
-            .collect();
-        if let Err(error) = std::fs::write(path, lines) {
-            eprintln!("error: cannot write {}: {error}", path.display());
-            return ExitCode::from(2);
+    let mut records = earlier.clone();
+    let mut failure = None;
+    for result in results {
+        match result {
+            Ok(Some(record)) => records.push(record),
+            Ok(None) => {}
+            Err(message) => failure = Some(message),
         }
     }
-    let summaries = sigmatask::campaign::summarize(&records);
-    if let Some(path) = args.plot
-        && let Err(code) = write_svg(path, sigmatask::plot::campaign_svg(&records, &summaries))
+    if let Some(message) = write_failed.into_inner().unwrap_or_else(|e| e.into_inner()) {
+        eprintln!(
+            "error: cannot write {}: {message}; the trials before it are in the file",
+            args.json
+                .map_or_else(String::new, |p| p.display().to_string())
+        );
+        return ExitCode::from(2);
+    }
+    if let Some(message) = failure {
+        eprintln!("error: {message}");
+        return ExitCode::from(2);
+    }
+    let records = sigmatask::campaign::in_order(records, &header.variants);
+    let code = report(&header, &records, args.plot);
+    if args.cancel.is_cancelled() {
+        let expected = jobs.len() + earlier.len();
+        eprintln!(
+            "interrupted: {} of {expected} trials finished{}",
+            records.len(),
+            if args.json.is_some() {
+                "; every finished trial is in the file, and `--resume` runs the rest"
+            } else {
+                ""
+            }
+        );
+    }
+    code
+}
+
+/// The table of a campaign's trials, as `campaign` and `summarize` print
+/// it; exit status 0 when every trial succeeded.
+fn report(
+    header: &sigmatask::campaign::Header,
+    records: &[sigmatask::campaign::TrialRecord],
+    plot: Option<&Path>,
+) -> ExitCode {
+    let summaries = sigmatask::campaign::summarize(records);
+    if let Some(path) = plot
+        && let Err(code) = write_svg(path, sigmatask::plot::campaign_svg(records, &summaries))
     {
         return code;
     }
+    let shard = header
+        .shard
+        .map(|(i, n)| format!(" (shard {i}/{n})"))
+        .unwrap_or_default();
     outln!(
-        "{shown}: {} trials per variant, seeds {}..{}",
-        args.trials.max(1),
-        args.seed,
-        args.seed + args.trials.max(1) - 1
+        "{}: {} trials per variant, seeds {}..{}{shard}",
+        header.task,
+        header.trials,
+        header.seed,
+        header.seed + header.trials - 1
     );
     out!("{}", sigmatask::campaign::table(&summaries));
+    if let Some(p) = header.faults {
+        let counts = sigmatask::campaign::faults_by_step(records);
+        let faulted: usize = counts.iter().map(|(_, n)| n).sum();
+        let list = counts
+            .iter()
+            .map(|(step, n)| format!("{step} {n}"))
+            .collect::<Vec<_>>()
+            .join(", ");
+        outln!(
+            "faults (p = {p} per cell call): {faulted} of {} trials ended by one{}",
+            records.len(),
+            if list.is_empty() {
+                String::new()
+            } else {
+                format!(": {list}")
+            }
+        );
+    }
     for r in records.iter().filter(|r| !r.succeeded) {
         outln!(
             "failed: {} seed {}: {}",
@@ -704,6 +1053,65 @@ fn campaign(args: &CampaignArgs<'_>) -> ExitCode {
     } else {
         ExitCode::from(1)
     }
+}
+
+/// `sigmatask summarize`.
+fn summarize(files: &[PathBuf], plot: Option<&Path>) -> ExitCode {
+    if let Some(path) = plot
+        && let Err(code) = check_output(path)
+    {
+        return code;
+    }
+    let mut header: Option<(sigmatask::campaign::Header, &Path)> = None;
+    let mut records = Vec::new();
+    for file in files {
+        let runs = match std::fs::read_to_string(file)
+            .map_err(|e| e.to_string())
+            .and_then(|text| sigmatask::campaign::read_runs(&text))
+        {
+            Ok(runs) => runs,
+            Err(message) => {
+                eprintln!("error: {}: {message}", file.display());
+                return ExitCode::from(2);
+            }
+        };
+        match &header {
+            None => header = Some((runs.header.clone(), file)),
+            Some((first, from)) => {
+                if first.fingerprint != runs.header.fingerprint
+                    || first.seed != runs.header.seed
+                    || first.trials != runs.header.trials
+                {
+                    eprintln!(
+                        "error: {} and {} are of different campaigns (fingerprints {} and {}, seeds {} and {}, {} and {} trials)",
+                        from.display(),
+                        file.display(),
+                        first.fingerprint,
+                        runs.header.fingerprint,
+                        first.seed,
+                        runs.header.seed,
+                        first.trials,
+                        runs.header.trials
+                    );
+                    return ExitCode::from(2);
+                }
+            }
+        }
+        records.extend(runs.trials);
+    }
+    let Some((mut header, _)) = header else {
+        return ExitCode::from(2);
+    };
+    header.shard = None;
+    let records = sigmatask::campaign::in_order(records, &header.variants);
+    let expected = header.trials as usize * header.variants.len();
+    if records.len() < expected {
+        eprintln!(
+            "note: {} of {expected} trials present; the table is of those",
+            records.len()
+        );
+    }
+    report(&header, &records, plot)
 }
 
 /// A served cell takes one session at a time: its runs go one after
