@@ -363,7 +363,7 @@ pub fn in_order(mut records: Vec<TrialRecord>, variants: &[String]) -> Vec<Trial
             .position(|v| *v == r.variant)
             .unwrap_or(usize::MAX)
     };
-    records.sort_by(|a, b| (rank(a), a.seed).cmp(&(rank(b), b.seed)));
+    records.sort_by_key(|r| (rank(r), r.seed));
     records.dedup_by(|a, b| a.variant == b.variant && a.seed == b.seed);
     records
 }

@@ -119,7 +119,19 @@ fn campaign_runs_every_variant_on_the_same_seeds_and_writes_json_lines() {
         .lines()
         .map(|l| serde_json::from_str(l).expect("a JSON line"))
         .collect();
-    assert_eq!(records.len(), 4);
+    assert_eq!(records.len(), 5, "a header and four trials");
+    assert_eq!(records[0]["header"]["variants"][1], "particles=1000");
+    let mut seeds_in_file: Vec<(String, u64)> = records[1..]
+        .iter()
+        .map(|r| {
+            (
+                r["variant"].as_str().unwrap_or("").to_string(),
+                r["seed"].as_u64().unwrap_or(99),
+            )
+        })
+        .collect();
+    seeds_in_file.sort();
+    assert_eq!(seeds_in_file.len(), 4);
     let seeds = |variant: &str| -> Vec<u64> {
         records
             .iter()
@@ -127,7 +139,13 @@ fn campaign_runs_every_variant_on_the_same_seeds_and_writes_json_lines() {
             .filter_map(|r| r["seed"].as_u64())
             .collect()
     };
-    assert_eq!(seeds("particles=500"), seeds("particles=1000"));
+    let (mut a, mut b) = (seeds("particles=500"), seeds("particles=1000"));
+    a.sort();
+    b.sort();
+    assert_eq!(
+        a, b,
+        "the lines come as trials finish; the seeds are the same"
+    );
     let _ = std::fs::remove_file(json);
     // An option no step takes is bad input.
     let (code, _, stderr) = sigmatask(&[
@@ -286,4 +304,196 @@ fn a_rate_passes_only_when_the_runs_show_it() {
         out.contains("PASS") && out.contains("368/368 runs"),
         "{out}"
     );
+}
+
+#[test]
+fn an_output_path_that_cannot_be_written_is_refused_before_anything_runs() {
+    let started = std::time::Instant::now();
+    let (code, out, err) = sigmatask(&[
+        "run",
+        "tasks/single_pin.task",
+        "--json",
+        "/no/such/dir/x.json",
+    ]);
+    assert_eq!(code, 2, "{out}{err}");
+    assert!(err.contains("there is no folder /no/such/dir"), "{err}");
+    assert!(err.contains("checked before anything ran"), "{err}");
+    assert!(out.is_empty(), "no step ran: {out}");
+    assert!(started.elapsed().as_secs_f64() < 5.0);
+    let (code, _, err) = sigmatask(&[
+        "campaign",
+        "tasks/single_pin.task",
+        "--plot",
+        "/no/such/dir/p.svg",
+    ]);
+    assert_eq!(code, 2, "{err}");
+}
+
+fn scratch(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("sigmatask-cli-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("a folder");
+    dir
+}
+
+#[test]
+fn an_interrupted_campaign_keeps_every_finished_trial_and_resume_completes_it() {
+    let dir = scratch("resume");
+    let (partial, full) = (dir.join("partial.jsonl"), dir.join("full.jsonl"));
+    let args = [
+        "campaign",
+        "tests/data/exec/locate.task",
+        "--trials",
+        "1500",
+        "--jobs",
+        "1",
+    ];
+    let mut child = Command::new(env!("CARGO_BIN_EXE_sigmatask"))
+        .args(args)
+        .arg("--json")
+        .arg(&partial)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("starts");
+    // Interrupt once some trials are in the file.
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    while std::fs::read_to_string(&partial).map_or(0, |t| t.lines().count()) < 20 {
+        assert!(std::time::Instant::now() < deadline, "no trials written");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let kill = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .expect("kill runs");
+    assert!(kill.success());
+    let output = child.wait_with_output().expect("ends");
+    assert_eq!(output.status.code(), Some(130));
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(stderr.contains("`--resume` runs the rest"), "{stderr}");
+    let text = std::fs::read_to_string(&partial).expect("the partial file");
+    assert!(text.ends_with('\n'));
+    let lines: Vec<&str> = text.lines().collect();
+    assert!(
+        lines.len() > 20 && lines.len() < 1501,
+        "{} lines",
+        lines.len()
+    );
+    for line in &lines {
+        serde_json::from_str::<serde_json::Value>(line).expect("every line is complete JSON");
+    }
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(
+        stdout.contains(&format!("{}/{}", lines.len() - 1, lines.len() - 1)),
+        "{stdout}"
+    );
+
+    let resumed = Command::new(env!("CARGO_BIN_EXE_sigmatask"))
+        .args(args)
+        .arg("--json")
+        .arg(&partial)
+        .arg("--resume")
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("resumes");
+    let whole = Command::new(env!("CARGO_BIN_EXE_sigmatask"))
+        .args(args)
+        .arg("--json")
+        .arg(&full)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("runs");
+    assert!(resumed.status.success() && whole.status.success());
+    assert_eq!(
+        String::from_utf8_lossy(&resumed.stdout),
+        String::from_utf8_lossy(&whole.stdout)
+    );
+    assert_eq!(
+        std::fs::read_to_string(&partial)
+            .expect("file")
+            .lines()
+            .count(),
+        1501
+    );
+    // Another campaign's file is not resumed.
+    let (code, _, err) = sigmatask(&[
+        "campaign",
+        "tests/data/exec/locate.task",
+        "--trials",
+        "1500",
+        "--seed",
+        "7",
+        "--resume",
+        "--json",
+        partial.to_str().expect("utf-8"),
+    ]);
+    assert_eq!(code, 2);
+    assert!(err.contains("written for another campaign"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn two_shards_summarized_print_the_single_run_table() {
+    let dir = scratch("shards");
+    let path = |name: &str| dir.join(name).to_str().expect("utf-8").to_string();
+    let base = [
+        "campaign",
+        "tests/data/exec/grasp.task",
+        "--trials",
+        "6",
+        "--vary",
+        "particles=200,400",
+    ];
+    let mut single: Vec<&str> = base.to_vec();
+    let whole = path("whole.jsonl");
+    single.extend(["--json", &whole]);
+    let (code, table, err) = sigmatask(&single);
+    assert_eq!(code, 0, "{err}");
+    for (i, name) in ["s0.jsonl", "s1.jsonl"].iter().enumerate() {
+        let shard = format!("{i}/2");
+        let file = path(name);
+        let mut args: Vec<&str> = base.to_vec();
+        args.extend(["--shard", &shard, "--json", &file]);
+        let (code, out, err) = sigmatask(&args);
+        assert_eq!(code, 0, "{err}");
+        assert!(out.contains(&format!("(shard {i}/2)")), "{out}");
+    }
+    let (code, merged, err) = sigmatask(&["summarize", &path("s1.jsonl"), &path("s0.jsonl")]);
+    assert_eq!(code, 0, "{err}");
+    assert_eq!(merged, table);
+    let (code, _, err) = sigmatask(&["summarize", &path("s0.jsonl"), "tests/data/exec/grasp.task"]);
+    assert_eq!(code, 2, "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_fault_campaign_accounts_for_every_trial_and_counts_faults_per_step() {
+    let (code, out, err) = sigmatask(&[
+        "campaign",
+        "tests/data/exec/grasp.task",
+        "--trials",
+        "40",
+        "--faults",
+        "0.1",
+    ]);
+    assert_eq!(code, 1, "some trials fault: {out}{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    let faults = out
+        .lines()
+        .find(|l| l.starts_with("faults (p = 0.1 per cell call):"))
+        .unwrap_or_else(|| panic!("{out}"));
+    let failed = out.lines().filter(|l| l.starts_with("failed:")).count();
+    let faulted: usize = faults
+        .split(": ")
+        .nth(2)
+        .map(|list| {
+            list.split(", ")
+                .filter_map(|s| s.rsplit(' ').next()?.parse::<usize>().ok())
+                .sum()
+        })
+        .unwrap_or(0);
+    assert!(faulted > 0 && faulted <= failed, "{out}");
+    assert!(out.contains("/40 "), "every trial is counted: {out}");
+    let (code, _, err) = sigmatask(&["run", "tasks/single_pin.task", "--faults", "1.5"]);
+    assert_eq!(code, 2, "{err}");
 }
