@@ -347,7 +347,7 @@ fn an_interrupted_campaign_keeps_every_finished_trial_and_resume_completes_it() 
         "--jobs",
         "1",
     ];
-    let mut child = Command::new(env!("CARGO_BIN_EXE_sigmatask"))
+    let child = Command::new(env!("CARGO_BIN_EXE_sigmatask"))
         .args(args)
         .arg("--json")
         .arg(&partial)
