@@ -201,6 +201,10 @@ pub struct TrialRecord {
     /// The verb of the step a cell fault ended, if one did.
     #[serde(default)]
     pub fault_step: Option<String>,
+    /// What the cell measured of its motions (largest force, speed, search
+    /// excursion), where it measures them.
+    #[serde(default)]
+    pub extremes: Option<crate::cell::Extremes>,
 }
 
 impl TrialRecord {
@@ -229,6 +233,7 @@ impl TrialRecord {
                 .iter()
                 .find(|s| matches!(s.outcome, StepOutcome::CellFault { .. }))
                 .map(|s| s.verb.to_string()),
+            extremes: trace.extremes,
         }
     }
 }
@@ -422,7 +427,7 @@ fn std(values: &[f64]) -> Option<f64> {
 /// use sigmatask::campaign::{summarize, TrialRecord};
 /// let trial = |t: f64| TrialRecord { variant: "v".into(), seed: 0, succeeded: true, failure: None,
 ///     search_time_s: Some(t), predicted_s: Some(2.0), lower_bound_s: Some(1.0), sigma_ratio: Some(3.0), cell_time_s: 10.0,
-///     fault_step: None };
+///     fault_step: None, extremes: None };
 /// let s = &summarize(&[trial(1.0), trial(3.0)])[0];
 /// assert_eq!((s.trials, s.successes), (2, 2));
 /// assert_eq!(s.search_time_mean_s, Some(2.0));

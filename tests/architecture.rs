@@ -240,7 +240,7 @@ fn the_layers_depend_only_downwards_and_never_in_a_cycle() {
             ],
         ),
         ("calibration", &["cell", "estimate", "record"]),
-        ("campaign", &["exec", "record", "stats"]),
+        ("campaign", &["cell", "exec", "record", "stats"]),
         ("plot", &["exec", "campaign", "record"]),
     ];
     let mut violations = Vec::new();

@@ -67,6 +67,7 @@ fn a_campaigns_picture_shows_every_trial() {
         sigma_ratio: Some(4.0),
         cell_time_s: 30.0,
         fault_step: None,
+        extremes: None,
     };
     let records: Vec<TrialRecord> = (0..10)
         .flat_map(|i| {

@@ -161,4 +161,8 @@ impl<C: Cell, I: Intercept> Cell for Intercepted<C, I> {
     fn truth(&self) -> Option<&dyn GroundTruth> {
         self.inner.truth()
     }
+
+    fn extremes(&self) -> Option<Extremes> {
+        self.inner.extremes()
+    }
 }

@@ -393,6 +393,35 @@ pub enum CallKind {
     DeployProbe,
 }
 
+/// What a cell measured of its own motions over a run: the evidence that
+/// no step pressed harder, moved faster or searched farther than the
+/// cell's `[limits]` allow. A simulated cell knows it; hardware may report
+/// it from its controller.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, schemars::JsonSchema)]
+pub struct Extremes {
+    /// The largest contact force at the tool (N): the wrist sensor's force,
+    /// less its tare, at any physics step.
+    pub max_contact_force_n: f64,
+    /// The largest speed of the tool (m/s), measured, not commanded.
+    pub max_tool_speed_m_s: f64,
+    /// The farthest a compliant path took the tool from where it started,
+    /// in the plane of the search (m).
+    pub max_search_excursion_m: f64,
+}
+
+impl Extremes {
+    /// The larger of each figure.
+    pub fn max(self, other: Extremes) -> Extremes {
+        Extremes {
+            max_contact_force_n: self.max_contact_force_n.max(other.max_contact_force_n),
+            max_tool_speed_m_s: self.max_tool_speed_m_s.max(other.max_tool_speed_m_s),
+            max_search_excursion_m: self
+                .max_search_excursion_m
+                .max(other.max_search_excursion_m),
+        }
+    }
+}
+
 /// The cell's ground truth, where it knows it (simulation). Only the trace
 /// reads it; no estimator ever does.
 pub trait GroundTruth {
@@ -501,6 +530,12 @@ pub trait Cell {
 
     /// The ground truth, where the cell knows it.
     fn truth(&self) -> Option<&dyn GroundTruth> {
+        None
+    }
+
+    /// The extremes of the run's motions so far, where the cell measures
+    /// them.
+    fn extremes(&self) -> Option<Extremes> {
         None
     }
 }
@@ -668,5 +703,9 @@ impl<C: Cell + ?Sized> Cell for Box<C> {
 
     fn truth(&self) -> Option<&dyn GroundTruth> {
         (**self).truth()
+    }
+
+    fn extremes(&self) -> Option<Extremes> {
+        (**self).extremes()
     }
 }

@@ -221,6 +221,11 @@ impl Context<'_> {
         self.cell.truth()
     }
 
+    /// What the cell measured of its motions, for the trace only.
+    pub fn cell_extremes(&self) -> Option<crate::cell::Extremes> {
+        self.cell.extremes()
+    }
+
     /// The camera's pose in the base: as calibrated during this run, or as
     /// the description gives it.
     pub fn camera_pose(&self, camera: &str) -> Result<PoseGaussian, ExecError> {
@@ -442,6 +447,12 @@ pub fn execute(
         outcome,
         steps: steps_run,
         expectations,
+        extremes: ctx.cell_extremes(),
+        limits: crate::cell::Extremes {
+            max_contact_force_n: description.limits.max_force_n,
+            max_tool_speed_m_s: description.limits.max_speed_m_s,
+            max_search_excursion_m: description.limits.max_search_radius_m,
+        },
     };
     Ok((trace, ctx.store))
 }

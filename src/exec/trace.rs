@@ -305,6 +305,11 @@ pub struct Trace {
     pub steps: Vec<StepRecord>,
     /// Every expectation, in source order.
     pub expectations: Vec<ExpectationRecord>,
+    /// What the cell measured of its motions over the run (largest contact
+    /// force, tool speed, search excursion), where it measures them.
+    pub extremes: Option<crate::cell::Extremes>,
+    /// The cell's `[limits]` on the same three figures.
+    pub limits: crate::cell::Extremes,
 }
 
 impl Trace {
@@ -436,6 +441,18 @@ impl Trace {
             out.push_str(&format!(
                 "\ncell time {cell:.1} s in {wall:.2} s of wall time ({:.0}× real time)\n",
                 cell / wall
+            ));
+        }
+        if let Some(e) = &self.extremes {
+            let l = &self.limits;
+            out.push_str(&format!(
+                "largest contact force {:.1} N (limit {:.0}), tool speed {:.3} m/s (limit {:.2}), search excursion {:.1} mm (limit {:.0})\n",
+                e.max_contact_force_n,
+                l.max_contact_force_n,
+                e.max_tool_speed_m_s,
+                l.max_tool_speed_m_s,
+                e.max_search_excursion_m * 1e3,
+                l.max_search_excursion_m * 1e3,
             ));
         }
         if !self.expectations.is_empty() {

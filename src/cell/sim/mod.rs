@@ -66,6 +66,10 @@ pub struct SimCell {
     tare: Vector3<f64>,
     /// The torque bias removed by the last tare (tool frame, N·m).
     tare_torque: Vector3<f64>,
+    /// The run's largest force, speed and search excursion so far.
+    extremes: Extremes,
+    /// The hand's position after the last physics step (for its speed).
+    last_hand: Option<Vector3<f64>>,
 }
 
 fn standard_normal(rng: &mut StdRng) -> Vector3<f64> {
@@ -115,6 +119,8 @@ impl SimCell {
             idle: 0.0,
             tare: Vector3::zeros(),
             tare_torque: Vector3::zeros(),
+            extremes: Extremes::default(),
+            last_hand: None,
         }
     }
 
@@ -129,10 +135,18 @@ impl SimCell {
     fn step_to(&mut self, target: &Isometry3<f64>) -> Result<(), CellError> {
         let limit = self.description.limits.max_force_n;
         let tare = self.tare;
+        let dt = self.dt();
         let world = self.world()?;
         world.set_wrist_target(target);
         world.step();
         let force = (world.wrist_force() - tare).norm();
+        let hand = world.hand_pose().translation.vector;
+        if let Some(last) = self.last_hand {
+            let speed = (hand - last).norm() / dt;
+            self.extremes.max_tool_speed_m_s = self.extremes.max_tool_speed_m_s.max(speed);
+        }
+        self.last_hand = Some(hand);
+        self.extremes.max_contact_force_n = self.extremes.max_contact_force_n.max(force);
         if force > limit {
             return Err(CellError::ForceLimit {
                 measured: force,
@@ -634,6 +648,10 @@ impl Cell for SimCell {
                 self.step_to(&wrist)?;
                 let wrench = self.sensor_wrench()?;
                 let hand = self.world()?.hand_pose();
+                let offset = hand.translation.vector - start.translation.vector;
+                let excursion = (offset - tool_z * offset.dot(&tool_z)).norm();
+                self.extremes.max_search_excursion_m =
+                    self.extremes.max_search_excursion_m.max(excursion);
                 let depth = hand.translation.vector.dot(&tool_z) - reference;
                 let elapsed = self.now() - t0;
                 if let Some(reason) = fired(stop, depth, &wrench, elapsed) {
@@ -756,6 +774,10 @@ impl Cell for SimCell {
             probe.tip_friction,
         );
         Ok(())
+    }
+
+    fn extremes(&self) -> Option<Extremes> {
+        Some(self.extremes)
     }
 
     fn truth(&self) -> Option<&dyn GroundTruth> {

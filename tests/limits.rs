@@ -1,0 +1,82 @@
+//! Limits proven: over many trials of every task in `tasks/`, the
+//! simulated cell's measured extremes (the largest contact force at the
+//! tool, the largest tool speed, the farthest a search strayed from its
+//! start) never exceed the cell's `[limits]`.
+//!
+//! Trials per task: 200 in a release build (`.ci/run` runs `cargo test
+//! --release --test limits`), 10 in the debug default suite (which runs the
+//! sim several times slower); `SIGMATASK_LIMIT_TRIALS=N` sets it. The
+//! documented long run: `SIGMATASK_LIMIT_TRIALS=1000 cargo test --release
+//! --test limits -- --nocapture` (it prints the worst figures per task).
+
+#[path = "common/runs.rs"]
+mod runs;
+
+fn trials() -> u64 {
+    std::env::var("SIGMATASK_LIMIT_TRIALS")
+        .ok()
+        .and_then(|n| n.parse().ok())
+        .unwrap_or(if cfg!(debug_assertions) { 10 } else { 200 })
+}
+
+fn within_limits(task: &str) {
+    let n = trials();
+    let traces = runs::traces(task, None, n);
+    let mut worst = sigmatask::cell::Extremes::default();
+    for trace in &traces {
+        let e = trace
+            .extremes
+            .unwrap_or_else(|| panic!("{task} seed {}: no extremes", trace.seed));
+        let l = &trace.limits;
+        assert!(
+            e.max_contact_force_n <= l.max_contact_force_n
+                && e.max_tool_speed_m_s <= l.max_tool_speed_m_s
+                && e.max_search_excursion_m <= l.max_search_excursion_m,
+            "{task} seed {}: {e:?} beyond {l:?}",
+            trace.seed
+        );
+        worst = worst.max(e);
+    }
+    println!("{task}: {n} trials, worst {worst:?}");
+}
+
+#[test]
+fn single_pin_stays_within_the_limits() {
+    within_limits("tasks/single_pin.task");
+}
+
+#[test]
+fn double_pin_stays_within_the_limits() {
+    within_limits("tasks/double_pin.task");
+}
+
+#[test]
+fn double_pin_rotation_stays_within_the_limits() {
+    within_limits("tasks/double_pin_rotation.task");
+}
+
+#[test]
+fn perception_stays_within_the_limits() {
+    within_limits("tasks/perception.task");
+}
+
+#[test]
+fn every_task_in_tasks_is_covered() {
+    let mut tasks: Vec<String> = std::fs::read_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/tasks"))
+        .expect("tasks/")
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.ends_with(".task"))
+        .collect();
+    tasks.sort();
+    assert_eq!(
+        tasks,
+        [
+            "double_pin.task",
+            "double_pin_rotation.task",
+            "perception.task",
+            "single_pin.task"
+        ],
+        "a new task needs its limits test here"
+    );
+}
