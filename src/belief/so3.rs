@@ -185,6 +185,30 @@ pub fn bracket2(a: &Matrix3<f64>, b: &Matrix3<f64>) -> Matrix3<f64> {
     bracket(a) * bracket(b) + bracket(&(b * a))
 }
 
+/// The rotation nearest a matrix that should be one (orthonormal to within
+/// rounding), by nalgebra's iteration bounded to 100 steps: `None` for a
+/// matrix that is not finite or whose determinant is not positive (a
+/// reflection or a degenerate frame, on which an unbounded iteration never
+/// ends; found by fuzzing the hand-eye pairs).
+///
+/// ```
+/// use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+/// use sigmatask::belief::so3::nearest_rotation;
+/// let r = UnitQuaternion::from_scaled_axis(Vector3::new(0.1, -0.2, 0.3));
+/// let back = nearest_rotation(&r.to_rotation_matrix().into_inner()).unwrap();
+/// assert!(back.angle_to(&r) < 1e-12);
+/// assert!(nearest_rotation(&-Matrix3::identity()).is_none());
+/// assert!(nearest_rotation(&(Matrix3::identity() * f64::NAN)).is_none());
+/// ```
+pub fn nearest_rotation(m: &Matrix3<f64>) -> Option<UnitQuaternion<f64>> {
+    if !m.iter().all(|v| v.is_finite()) || m.determinant() <= 0.0 {
+        return None;
+    }
+    let rotation =
+        nalgebra::Rotation3::from_matrix_eps(m, f64::EPSILON, 100, nalgebra::Rotation3::identity());
+    Some(UnitQuaternion::from_rotation_matrix(&rotation))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

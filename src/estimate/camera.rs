@@ -280,7 +280,11 @@ pub fn register_without_prior(
         // The box's y (long side) along the principal direction, z up.
         let y = yaw * principal;
         let x = y.cross(&up);
-        let rotation = UnitQuaternion::from_matrix(&Matrix3::from_columns(&[x, y, up]));
+        let Some(rotation) =
+            crate::belief::so3::nearest_rotation(&Matrix3::from_columns(&[x, y, up]))
+        else {
+            continue;
+        };
         let start = Isometry3::from_parts(Translation3::from(centre), rotation);
         if let Ok(fit) = register(points, half, &start) {
             let score = median(&distances(points, half, &fit.camera_from_part));

@@ -26,9 +26,7 @@
 
 use crate::belief::so3::log;
 use crate::belief::{CorrelatedPose, PoseGaussian, left_perturbed};
-use nalgebra::{
-    Isometry3, Matrix3, Matrix6, SMatrix, SVector, Translation3, UnitQuaternion, Vector3, Vector6,
-};
+use nalgebra::{Isometry3, Matrix3, Matrix6, SMatrix, SVector, Translation3, Vector3, Vector6};
 
 /// One station: what the robot reported and what the camera saw.
 pub use crate::model::Station;
@@ -190,7 +188,7 @@ fn park_martin(pairs: &[[Isometry3<f64>; 4]]) -> Result<Isometry3<f64>, HandEyeE
         * Matrix3::from_diagonal(&mtm.eigenvalues.map(|v| 1.0 / v.sqrt()))
         * mtm.eigenvectors.transpose();
     let r = inv_sqrt * m.transpose();
-    let rotation = UnitQuaternion::from_matrix(&r);
+    let rotation = crate::belief::so3::nearest_rotation(&r).ok_or(HandEyeError::Singular)?;
     let (mut lhs, mut rhs) = (Matrix3::zeros(), Vector3::zeros());
     for p in pairs {
         let a = p[0] * p[1].inverse();
@@ -311,6 +309,21 @@ pub fn calibrate(stations: &[Station], noise: &HandEyeNoise) -> Result<HandEye, 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn motions_that_turn_the_other_way_are_refused_not_looped_on() {
+        // Camera motions that undo the robot's (β = −α): M is negative
+        // definite, its nearest "rotation" a reflection. Found by fuzzing:
+        // nalgebra's unbounded iteration never returned on it.
+        let pairs: Vec<[Isometry3<f64>; 4]> = [Vector3::x(), Vector3::y(), Vector3::z()]
+            .iter()
+            .map(|axis| {
+                let r = Isometry3::new(Vector3::zeros(), axis * 0.5);
+                [r, Isometry3::identity(), r.inverse(), Isometry3::identity()]
+            })
+            .collect();
+        assert_eq!(park_martin(&pairs), Err(HandEyeError::Singular));
+    }
 
     fn stations_about(axis: Vector3<f64>) -> Vec<Station> {
         let x = Isometry3::new(Vector3::new(0.7, 0.0, 0.7), Vector3::new(0.0, -2.3, 0.0));
