@@ -378,7 +378,11 @@ fn mutate(noise: &mut Noise, input: &str, others: &[String], dictionary: &[&str]
             }
         }
     }
-    text.truncate(text.floor_char_boundary(64 * 1024));
+    let mut cut = text.len().min(64 * 1024);
+    while !text.is_char_boundary(cut) {
+        cut -= 1;
+    }
+    text.truncate(cut);
     text
 }
 
