@@ -95,6 +95,11 @@ class Backend:
     def deploy_probe(self, deployed):
         raise CellError.not_supported("a touch probe")
 
+    def extremes(self):
+        """What the cell measured of the session's motions, or None:
+        {"max_contact_force_n", "max_tool_speed_m_s", "max_search_excursion_m"}."""
+        return None
+
     def truth(self, of, name):
         raise CellError.not_supported("ground truth")
 

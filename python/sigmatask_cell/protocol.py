@@ -22,7 +22,7 @@ POINTS_ENCODING = "f64le-xyz-base64"
 OPS = (
     "hello", "heartbeat", "cancel", "prepare", "observe", "calibration_stations",
     "move_to", "guarded_move", "follow_compliant", "tool_pose", "open_gripper",
-    "close_gripper", "deploy_probe", "truth",
+    "close_gripper", "deploy_probe", "extremes", "truth",
 )
 
 

@@ -377,6 +377,8 @@ class Session:
 
     def execute(self, op, args, token):
         args = validate(op, args)
+        if op == "extremes":
+            return self.backend.extremes()
         if op == "truth":
             if not self.server.options.truth:
                 raise CellError.not_supported("ground truth (a server started with --truth)")

@@ -934,6 +934,10 @@ pub enum Op {
         /// Deployed or stowed.
         deployed: bool,
     },
+    /// [`Cell::extremes`]: what the cell measured of the session's
+    /// motions (largest contact force, tool speed, search excursion), or
+    /// null.
+    Extremes,
     /// [`GroundTruth`], answered only by a server started to serve it.
     Truth {
         /// What.
@@ -960,12 +964,13 @@ impl Op {
             Op::OpenGripper { .. } => "open_gripper",
             Op::CloseGripper { .. } => "close_gripper",
             Op::DeployProbe { .. } => "deploy_probe",
+            Op::Extremes => "extremes",
             Op::Truth { .. } => "truth",
         }
     }
 
     /// Every op name, in the order of the documentation.
-    pub const NAMES: [&'static str; 14] = [
+    pub const NAMES: [&'static str; 15] = [
         "hello",
         "heartbeat",
         "cancel",
@@ -979,6 +984,7 @@ impl Op {
         "open_gripper",
         "close_gripper",
         "deploy_probe",
+        "extremes",
         "truth",
     ];
 }
@@ -1161,6 +1167,7 @@ pub fn json_schema() -> String {
         "open_gripper": {"type": "null"},
         "close_gripper": schema_for!(WireGrip),
         "deploy_probe": {"type": "null"},
+        "extremes": schema_for!(Option<super::Extremes>),
         "truth": schema_for!(Option<Pose>),
     });
     let document = serde_json::json!({

@@ -595,6 +595,12 @@ impl Cell for RemoteCell {
         self.call::<Value>(&op, CALL_DEADLINE, None).map(drop)
     }
 
+    fn extremes(&self) -> Option<Extremes> {
+        self.call::<Option<Extremes>>(&Op::Extremes, CALL_DEADLINE, None)
+            .ok()
+            .flatten()
+    }
+
     fn truth(&self) -> Option<&dyn GroundTruth> {
         if self.welcome.capabilities.truth {
             Some(self)

@@ -592,6 +592,7 @@ fn execute(
             cell.deploy_probe(*deployed)?;
             Value::Null
         }
+        Op::Extremes => serde_json::to_value(cell.extremes()).unwrap_or(Value::Null),
         Op::Truth { of, name } => {
             let truth =
                 cell.truth()
