@@ -451,6 +451,7 @@ fn a_lapsed_heartbeat_stops_the_motion_within_250_ms_and_the_next_session_starts
     let last_heartbeat = Instant::now();
     let stopped = wait_for(&watch, "stopped");
     let after = stopped.duration_since(last_heartbeat);
+    println!("the compliant path stopped {after:?} after the last heartbeat");
     assert!(
         after <= Duration::from_millis(250),
         "stopped {after:?} after the last heartbeat"
@@ -505,6 +506,7 @@ fn killing_the_client_during_a_compliant_path_stops_the_motion_at_once() {
     let _ = client.wait();
     let stopped = wait_for(&watch, "stopped");
     let after = stopped.saturating_duration_since(killed);
+    println!("the compliant path stopped {after:?} after the client was killed");
     assert!(
         after < Duration::from_millis(250),
         "the path stopped {after:?} after the kill"
