@@ -229,7 +229,8 @@ pub fn run_svg(trace: &Trace) -> Result<String, String> {
 /// ```
 /// use sigmatask::campaign::{summarize, TrialRecord};
 /// let trial = |v: &str, t: f64| TrialRecord { variant: v.into(), seed: 0, succeeded: true, failure: None,
-///     search_time_s: Some(t), predicted_s: Some(2.0), lower_bound_s: Some(1.0), sigma_ratio: Some(3.0), cell_time_s: 10.0 };
+///     search_time_s: Some(t), predicted_s: Some(2.0), lower_bound_s: Some(1.0), sigma_ratio: Some(3.0), cell_time_s: 10.0,
+///     fault_step: None, extremes: None };
 /// let records = vec![trial("circular", 3.0), trial("elliptical", 1.5)];
 /// let svg = sigmatask::plot::campaign_svg(&records, &summarize(&records)).unwrap();
 /// assert!(svg.contains("elliptical"));
