@@ -783,3 +783,89 @@ fn the_protocol_schema_in_docs_is_the_one_the_types_generate() {
         "docs/cell-protocol.schema.json is stale: run `SIGMATASK_BLESS=1 cargo test --test remote`"
     );
 }
+
+#[test]
+fn a_lost_connection_ends_the_run_with_a_link_fault_and_nothing_is_replayed() {
+    // A server that answers hello and prepare, then drops the connection on
+    // the next request; it counts the connections it is offered.
+    let listener = std::net::TcpListener::bind("127.0.0.1:0").expect("binds");
+    let address = listener.local_addr().expect("address").to_string();
+    let connections = Arc::new(Mutex::new(0usize));
+    let counted = connections.clone();
+    std::thread::spawn(move || {
+        for stream in listener.incoming() {
+            let Ok(stream) = stream else { return };
+            *counted.lock().expect("lock") += 1;
+            let mut lines = BufReader::new(stream.try_clone().expect("clone"));
+            let mut writer = stream;
+            let mut line = String::new();
+            let welcome = protocol::Welcome {
+                protocol: protocol::VERSION,
+                server: "dropping".to_string(),
+                session: 1,
+                capabilities: protocol::Capabilities {
+                    cameras: vec!["camera".to_string()],
+                    gripper: true,
+                    probe: true,
+                    limits: protocol::WireLimits {
+                        max_force_n: 40.0,
+                        max_speed_m_s: 0.25,
+                        max_search_radius_m: 0.03,
+                    },
+                    control_rate_hz: 500.0,
+                    force_sigma_n: 0.025,
+                    clock: protocol::Clock::Simulated,
+                    truth: false,
+                    heartbeat_ms: 50,
+                    lease_ms: 200,
+                    max_request_bytes: protocol::MAX_REQUEST_BYTES,
+                },
+                cell: CellDescription::builtin(),
+            };
+            let mut answered = 0;
+            while lines.read_line(&mut line).is_ok_and(|n| n > 0) {
+                let (id, op) = protocol::parse_request(line.trim());
+                line.clear();
+                let reply = match op {
+                    Ok(Op::Hello(_)) => serde_json::to_value(&welcome).expect("JSON"),
+                    Ok(Op::Heartbeat | Op::Cancel { .. }) => continue,
+                    Ok(Op::Prepare { .. }) => serde_json::Value::Null,
+                    _ => break, // drop the connection mid-run
+                };
+                answered += 1;
+                let _ = writer.write_all(protocol::Reply::line(id, Ok(reply), 0.0).as_bytes());
+            }
+            assert!(answered >= 2);
+        }
+    });
+    let mut cell =
+        RemoteCell::connect_to(&address, "", None, Duration::from_secs(5)).expect("a session");
+    let path = root().join("tasks/perception.task");
+    let compiled = sigmatask::compile(&std::fs::read_to_string(&path).expect("task"), Some(&path));
+    let run = compiled
+        .run(&mut cell, &sigmatask::ExecConfig::default())
+        .expect("runs to its end");
+    assert_eq!(run.trace.outcome, sigmatask::RunOutcome::StepFailed);
+    let last = run.trace.steps.last().expect("the partial trace");
+    assert!(
+        matches!(
+            &last.outcome,
+            sigmatask::StepOutcome::CellFault {
+                error: CellError::Link { .. }
+            }
+        ),
+        "{:?}",
+        last.outcome
+    );
+    assert!(cell.lost().is_some());
+    assert!(
+        matches!(cell.tool_pose(), Err(CellError::Link { .. })),
+        "nothing is sent after a loss"
+    );
+    std::thread::sleep(Duration::from_millis(100));
+    assert_eq!(
+        *connections.lock().expect("lock"),
+        1,
+        "the client never reconnected"
+    );
+}
