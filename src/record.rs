@@ -157,6 +157,22 @@ pub struct LocateRecord {
     /// The registration, for a point cloud.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub point_cloud: Option<PointCloudRecord>,
+    /// The part on the table: whether its height and tilts were taken from
+    /// the table's plane.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub table: Option<TableRecord>,
+}
+
+/// A located part tested against the table's plane.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct TableRecord {
+    /// The face that would stand on it (`-z`, `+x`, …).
+    pub face: String,
+    /// The NIS of the camera's estimate against the table (3 degrees of
+    /// freedom); beyond 16.27 (99.9 %) the part is taken as not on it.
+    pub nis: f64,
+    /// Whether the height and tilts were fused with the table's.
+    pub fused: bool,
 }
 
 /// A point cloud's registration to the part.

@@ -71,12 +71,19 @@ fn double_pin_untouched_in(cell: &Path, seed: u64) -> sigmatask::exec::Trace {
 
 #[test]
 fn a_misalignment_no_turn_can_close_is_refused_before_moving() {
-    // The rough camera's 5° and no touch: tilted that much, the second pin
-    // can be 0.8 mm off its hole along the line between the pins, which no
-    // turn about the first pin's axis closes. The step says so before the
-    // part moves.
-    let cell = Path::new(env!("CARGO_MANIFEST_DIR")).join("tasks/cells/rough_camera.toml");
+    // The rough camera's 5°, no touch and no table stated (a table would
+    // set the tilts): tilted that much, the second pin can be 0.8 mm off
+    // its hole along the line between the pins, which no turn about the
+    // first pin's axis closes. The step says so before the part moves.
+    let rough = Path::new(env!("CARGO_MANIFEST_DIR")).join("tasks/cells/rough_camera.toml");
+    let text = std::fs::read_to_string(&rough).expect("cell");
+    let start = text.find("[table]").expect("the cell states its table");
+    let end = start + text[start..].find("\n\n").expect("a blank line after it");
+    let cell =
+        std::env::temp_dir().join(format!("rough_camera_no_table_{}.toml", std::process::id()));
+    std::fs::write(&cell, format!("{}{}", &text[..start], &text[end..])).expect("written");
     let trace = double_pin_untouched_in(&cell, 2);
+    let _ = std::fs::remove_file(&cell);
     let insert = trace.steps.last().expect("steps");
     assert_eq!(insert.verb, "insert");
     match &insert.outcome {

@@ -26,6 +26,9 @@ fn down_at(x: f64, y: f64, z: f64) -> Isometry3<f64> {
 fn cell_with(placements: Vec<PlacementDescription>, seed: u64) -> Box<dyn Cell> {
     let mut description = CellDescription::builtin();
     description.placements = placements;
+    // These tests measure the physics against the nominal world: the table
+    // exactly level at z = 0 (no draw of its stated uncertainty).
+    description.table = None;
     sigmatask::cell::open(&description, seed).expect("the sim opens")
 }
 

@@ -138,19 +138,61 @@ pub enum CellFile {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct RobotDescription {
-    /// σ of the positioning error of the tool, each axis (m).
+    /// σ of the arm's absolute positioning error, each axis (m): how far
+    /// a pose it reports is from the world's. The cameras (through the
+    /// hand-eye calibration, whose stations carry it) and the table (a
+    /// survey with the probe) are stated in the arm's own frame, where it
+    /// cancels: from one pose to the next the arm is off by its
+    /// repeatability.
     pub position_sigma_m: f64,
     /// σ of the orientation error of the tool, each axis (rad).
     #[serde(default)]
     pub orientation_sigma_rad: f64,
-    /// σ of the position the robot reports where a guarded move stopped
-    /// (m): its repeatability, each axis. A touch reads it.
+    /// σ of the arm's repeatability, each axis (m): where it stands or
+    /// reads itself at a pose, in its own frame. A touch reads it, and the
+    /// executor's chains (grasp, insert, release) allow it.
     #[serde(default = "default_repeatability")]
     pub repeatability_m: f64,
 }
 
 fn default_repeatability() -> f64 {
     1e-5
+}
+
+/// The table the parts stand on: a level plane at `height_m` in the base,
+/// known to `sigma_height_m` at `centre_xy_m` and to `sigma_tilt_rad` in
+/// each tilt. A part standing on it has its height and its two tilts set by
+/// this knowledge, not the camera's (`locate` fuses them); a simulated cell
+/// draws the table's true height and tilts from these σ in each run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct TableDescription {
+    /// The height of its top in the base at `centre_xy_m` (m).
+    #[serde(default)]
+    pub height_m: f64,
+    /// Where the height is stated (m); the tilts pivot about it.
+    #[serde(default = "default_table_centre")]
+    pub centre_xy_m: [f64; 2],
+    /// σ of the height at the centre (m).
+    pub sigma_height_m: f64,
+    /// σ of each of its two tilts (rad).
+    pub sigma_tilt_rad: f64,
+}
+
+fn default_table_centre() -> [f64; 2] {
+    [0.5, 0.0]
+}
+
+impl TableDescription {
+    /// The height of the top at `xy` under the nominal (level) plane, with
+    /// its σ there: the height's and the tilts' lever arm (m).
+    pub fn height_at(&self, xy: [f64; 2]) -> (f64, f64) {
+        let lever2 = (xy[0] - self.centre_xy_m[0]).powi(2) + (xy[1] - self.centre_xy_m[1]).powi(2);
+        (
+            self.height_m,
+            (self.sigma_height_m.powi(2) + self.sigma_tilt_rad.powi(2) * lever2).sqrt(),
+        )
+    }
 }
 
 /// The touch probe: a ball-tipped stylus the end-effector carries along
@@ -533,6 +575,10 @@ pub struct CellDescription {
     /// The touch probe.
     #[serde(default)]
     pub probe: ProbeDescription,
+    /// The table, when its plane is known (without it no part's height or
+    /// tilt is taken from it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub table: Option<TableDescription>,
     /// Physics settings, for a simulated cell.
     #[serde(default)]
     pub sim: SimDescription,
@@ -645,6 +691,7 @@ impl CellDescription {
                 cameras: Vec::new(),
                 search: SearchDescription::default(),
                 probe: ProbeDescription::default(),
+                table: None,
                 sim: SimDescription::default(),
                 placements: Vec::new(),
                 remote: None,
@@ -714,6 +761,15 @@ impl CellDescription {
             }
         };
         positive("gripper.max_opening_m", self.gripper.max_opening_m)?;
+        if let Some(table) = &self.table {
+            non_negative("table.sigma_height_m", table.sigma_height_m)?;
+            non_negative("table.sigma_tilt_rad", table.sigma_tilt_rad)?;
+            if !(table.height_m.is_finite() && table.centre_xy_m.iter().all(|v| v.is_finite())) {
+                return Err(invalid(
+                    "table.height_m and table.centre_xy_m must be finite".to_string(),
+                ));
+            }
+        }
         positive("gripper.max_force_n", self.gripper.max_force_n)?;
         non_negative("gripper.min_force_n", self.gripper.min_force_n)?;
         non_negative("gripper.width_sigma_m", self.gripper.width_sigma_m)?;

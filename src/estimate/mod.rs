@@ -9,8 +9,10 @@
 //! - [`touch`]: a part's pose from probe contacts (proximity model,
 //!   Scaling Series) and the planning of the touches.
 //! - [`handeye`]: `A X = X B` for a fixed camera, with the covariance of `X`.
+//! - [`surface`]: a part resting on a known plane (the table, a face).
 
 pub mod camera;
 pub mod grasp;
 pub mod handeye;
+pub mod surface;
 pub mod touch;

@@ -24,7 +24,9 @@ pub mod store;
 mod touch;
 pub mod trace;
 
-pub use store::{BeliefStore, CameraLink, Frame, PartBelief, Representation, StepLog};
+pub use store::{
+    BeliefStore, CameraLink, Draws, Frame, PartBelief, Representation, RobotError, StepLog,
+};
 pub use trace::{
     ExpectationRecord, PartRecord, Refusal, RunOutcome, StepOutcome, StepRecord, Trace,
 };
@@ -255,16 +257,31 @@ impl Context<'_> {
             .min(self.description.limits.max_speed_m_s)
     }
 
-    /// Where the tool is when commanded to `tool`: the robot's positioning
-    /// uncertainty around it.
+    /// Where the tool is when commanded to (or read at) `tool`, in the
+    /// frame the cameras and the table are stated in: the arm's own frame
+    /// (a hand-eye calibration, a survey with the probe), in which its
+    /// absolute error (`robot.position_sigma_m`) cancels and its
+    /// repeatability (`robot.repeatability_m`) remains.
     pub fn tool_belief(&self, tool: &nalgebra::Isometry3<f64>) -> Result<PoseGaussian, ExecError> {
         let robot = &self.description.robot;
         PoseGaussian::new(
             *tool,
             nalgebra::Matrix3::identity() * robot.orientation_sigma_rad.powi(2),
-            nalgebra::Matrix3::identity() * robot.position_sigma_m.powi(2),
+            nalgebra::Matrix3::identity() * robot.repeatability_m.powi(2),
         )
         .map_err(|e| ExecError::Description(format!("robot positioning uncertainty: {e}")))
+    }
+
+    /// `n` draws of the arm's error in its own frame, as
+    /// [`tool_belief`](Self::tool_belief) states it (see [`RobotError`]).
+    pub fn robot_errors(&mut self, n: usize) -> Vec<RobotError> {
+        let robot = &self.description.robot;
+        RobotError::draw(
+            n,
+            robot.orientation_sigma_rad,
+            robot.repeatability_m,
+            &mut self.rng,
+        )
     }
 
     /// The camera's pose in the base with the cross-covariance a

@@ -3,17 +3,18 @@
 //! writes the beliefs it produces, and returns the step's outcome; a cell
 //! fault ends the step at once.
 
-use super::store::{CameraLink, Frame, PartBelief, Representation, StepLog, through_camera};
+use super::store::{CameraLink, Frame, PartBelief, Representation, Seat, StepLog, through_camera};
 use super::trace::StepOutcome;
 use super::{Context, ExecError, Step, Stop};
 use crate::belief::{Particles, PoseGaussian};
-use crate::cell::{CellError, GripOutcome, Observation};
+use crate::cell::{CellError, GripOutcome, Observation, PartGeometry};
 use crate::estimate::camera::{CameraModel, register, register_without_prior, uncertainty};
 use crate::estimate::grasp::{self as grasp_filter, GraspUpdate, SqueezeModel};
 use crate::estimate::handeye::{self, HandEyeNoise};
+use crate::estimate::surface::{Face, Plane, Rest};
 use crate::record::{
     CalibrateRecord, GraspRecord, LocateRecord, OutcomeMass, PointCloudRecord, PoseRecord,
-    ReleaseRecord, SigmaPair,
+    ReleaseRecord, SigmaPair, TableRecord,
 };
 use nalgebra::{Isometry3, Matrix3, Translation3, Vector3};
 use rand::RngExt;
@@ -161,6 +162,13 @@ pub(super) fn locate(
     out.record.camera_contribution = Some(sigmas(&only_camera));
     out.record.hand_eye_contribution = Some(sigmas(&only_hand_eye));
     out.record.dropped_max_correlation = Some(dropped.max_correlation);
+    let (base_from_part, rest) = on_table(
+        ctx,
+        &geometry,
+        base_from_part,
+        &mut out.record,
+        &mut out.log,
+    );
     ctx.store.set(
         &name,
         PartBelief {
@@ -169,10 +177,89 @@ pub(super) fn locate(
             link: Some(CameraLink::Located {
                 camera: camera.to_string(),
                 camera_from_part,
+                rest: rest.map(Box::new),
             }),
+            robot: None,
         },
     );
     Ok(StepOutcome::Ok)
+}
+
+/// σ of the tilt a squeeze gives a part in the closing plane (about the
+/// gripper's y, along the jaws), rad: the planar squeeze model has no
+/// tilt, and a part pushed across the table by a pad tips a little before
+/// both pads hold it. Measured in the sim as the in-hand error about that
+/// axis once the table fixes the tilt before the grasp: 1.0 mrad RMS over
+/// 60 seeds of `tasks/single_pin.task`.
+const SQUEEZE_TILT_SIGMA_RAD: f64 = 1.0e-3;
+
+/// The squeeze's tilt added to each held particle.
+fn with_squeeze_tilt(
+    particles: Particles,
+    rng: &mut rand::rngs::StdRng,
+) -> Result<Particles, crate::belief::BeliefError> {
+    use rand_distr::{Distribution, StandardNormal};
+    let poses = particles
+        .poses()
+        .iter()
+        .map(|p| {
+            let angle: f64 = StandardNormal.sample(rng);
+            let tilt = nalgebra::UnitQuaternion::from_scaled_axis(
+                Vector3::y() * (angle * SQUEEZE_TILT_SIGMA_RAD),
+            );
+            Isometry3::from_parts(p.translation, tilt * p.rotation)
+        })
+        .collect();
+    Particles::from_log_weights(poses, particles.weights().log_values().to_vec())
+}
+
+/// A located part standing on the table: its height and two tilts from the
+/// table's plane when the camera's estimate is consistent with it (the NIS
+/// gate of [`Rest`]), else the estimate as it is. Returns the belief and
+/// the conditioning every later draw through the camera repeats.
+fn on_table(
+    ctx: &Context<'_>,
+    geometry: &PartGeometry,
+    located: PoseGaussian,
+    record: &mut LocateRecord,
+    log: &mut StepLog,
+) -> (PoseGaussian, Option<Rest>) {
+    let Some(table) = &ctx.description.table else {
+        return (located, None);
+    };
+    let name = &geometry.name;
+    let at = located.mean().translation.vector;
+    let (height, sigma_height) = table.height_at([at.x, at.y]);
+    let plane = Plane {
+        point: Vector3::new(at.x, at.y, height),
+        normal: Vector3::z(),
+        sigma_height,
+        sigma_tilt: table.sigma_tilt_rad,
+    };
+    let (face, _) = Face::lowest(located.mean(), &(geometry.size / 2.0), &plane.normal);
+    let rest = Rest::new(&located, face, plane);
+    let fused = rest.rests();
+    record.table = Some(TableRecord {
+        face: face.name.to_string(),
+        nis: rest.nis,
+        fused,
+    });
+    if !fused {
+        log.approximations.push(format!(
+            "{name}: not on the table (NIS {:.1} > {:.2} for its face {}): the camera's height and tilts kept",
+            rest.nis,
+            crate::estimate::surface::GATE_NIS,
+            face.name
+        ));
+        return (located, None);
+    }
+    log.approximations.push(format!(
+        "{name}: standing on the table on its face {}: height and tilts from the table (σ {:.2} mm, {:.3}°), the table's error taken as this part's own",
+        face.name,
+        sigma_height * 1e3,
+        table.sigma_tilt_rad.to_degrees()
+    ));
+    (rest.posterior(&located), Some(rest))
 }
 
 /// `release PART`: open the gripper, retreat, and express the held belief
@@ -196,7 +283,6 @@ pub(super) fn release(
     );
     let speed = ctx.free_speed();
     ctx.cell(|c, k| c.move_to(&retreat, speed, k))?;
-    let base_from_gripper = ctx.tool_belief(&tool)?;
     let Some(held) = ctx.store.get(&name).cloned() else {
         return Err(ExecError::Internal(format!("release of {name}, which has no belief")).into());
     };
@@ -209,20 +295,30 @@ pub(super) fn release(
     let in_base = match held.representation {
         Representation::Gaussian(gripper_from_part) => {
             out.log.approximations.push(format!(
-                "{name}: first-order propagation through the tool pose (robot σ {:.2} mm)",
-                ctx.description.robot.position_sigma_m * 1e3
+                "{name}: first-order propagation through the tool pose (the arm's repeatability σ {:.3} mm, drawn afresh: a Gaussian does not keep the grasp's draw)",
+                ctx.description.robot.repeatability_m * 1e3
             ));
-            Representation::Gaussian(base_from_gripper.compose(&gripper_from_part))
+            Representation::Gaussian(ctx.tool_belief(&tool)?.compose(&gripper_from_part))
         }
         Representation::Particles(particles) => {
-            // Each particle through its own draw of the robot's error: exact
-            // in distribution, no linearisation.
-            let tools = base_from_gripper.sample(particles.len(), &mut ctx.rng);
+            // Each particle through the arm's error it was grasped with
+            // (the same error of the same arm), or a fresh draw when the
+            // belief does not keep it: exact in distribution, no
+            // linearisation.
+            let errors = match held.robot {
+                Some(errors) if errors.len() == particles.len() => errors,
+                _ => {
+                    out.log.approximations.push(format!(
+                        "{name}: the arm's error at the grasp is not kept; drawn afresh"
+                    ));
+                    ctx.robot_errors(particles.len())
+                }
+            };
             let poses: Vec<Isometry3<f64>> = particles
                 .poses()
                 .iter()
-                .zip(tools.poses())
-                .map(|(p, t)| t * p)
+                .zip(&errors)
+                .map(|(p, e)| e.apply(&tool) * p)
                 .collect();
             let log_weights = particles.weights().log_values().to_vec();
             Representation::Particles(
@@ -231,15 +327,129 @@ pub(super) fn release(
             )
         }
     };
+    let in_base = match ctx.store.seat_of(&name).cloned() {
+        Some(seat) => seated(ctx, &name, &seat, in_base, link.as_ref(), &mut out.log)?,
+        None => in_base,
+    };
     ctx.store.set(
         &name,
         PartBelief {
             frame: Frame::Base,
             representation: in_base,
             link,
+            robot: None,
         },
     );
     Ok(StepOutcome::Ok)
+}
+
+/// σ of a seated face's height on the face it sits on (m) and of its two
+/// tilts (rad): flat machined faces pressed together.
+const SEAT_SIGMA_HEIGHT: f64 = 2e-5;
+const SEAT_SIGMA_TILT: f64 = 2e-4;
+
+/// A released part conditioned on its face sitting on the target's: each
+/// particle on the face of a draw of the target, drawn through the camera
+/// the particle was drawn with when both share it (so the released part
+/// keeps the target's height and tilts, with their correlation); a
+/// Gaussian on the target's mean face, the target's σ added to the face's.
+fn seated(
+    ctx: &mut Context<'_>,
+    name: &str,
+    seat: &Seat,
+    released: Representation,
+    link: Option<&CameraLink>,
+    log: &mut StepLog,
+) -> Result<Representation, ExecError> {
+    let target = ctx.store.get(&seat.target).cloned().ok_or_else(|| {
+        ExecError::Internal(format!(
+            "{name} sits on {}, which has no belief",
+            seat.target
+        ))
+    })?;
+    let fit = ctx.config.fit.clone();
+    match released {
+        Representation::Gaussian(g) => {
+            let Some((_, t)) = ctx.store.gaussian(&seat.target, &fit, Some(log)) else {
+                return Ok(Representation::Gaussian(g));
+            };
+            let normal = t.mean().rotation * seat.face_normal;
+            let plane = Plane {
+                point: (t.mean() * nalgebra::Point3::from(seat.face_point)).coords,
+                normal,
+                sigma_height: ((normal.transpose() * t.cov_trans() * normal)[(0, 0)]
+                    + SEAT_SIGMA_HEIGHT.powi(2))
+                .sqrt(),
+                sigma_tilt: (t.cov_rot().trace() / 3.0 + SEAT_SIGMA_TILT.powi(2)).sqrt(),
+            };
+            log.approximations.push(format!(
+                "{name}: seated on {}'s face, the target's σ added to the face's (their correlation dropped)",
+                seat.target
+            ));
+            Ok(Representation::Gaussian(
+                Rest::new(&g, seat.face, plane).posterior(&g),
+            ))
+        }
+        Representation::Particles(particles) => {
+            let n = particles.len();
+            let shared = match (link, &target.link) {
+                (
+                    Some(CameraLink::Drawn {
+                        camera,
+                        base_from_camera,
+                    }),
+                    Some(CameraLink::Located {
+                        camera: located_by,
+                        camera_from_part,
+                        rest,
+                    }),
+                ) if camera == located_by && base_from_camera.len() == n => Some(through_camera(
+                    base_from_camera,
+                    camera_from_part,
+                    rest.as_deref(),
+                    &mut ctx.rng,
+                )),
+                _ => None,
+            };
+            let targets = match shared {
+                Some(targets) => {
+                    log.approximations.push(format!(
+                        "{name}: seated on {}'s face, drawn through the camera they share",
+                        seat.target
+                    ));
+                    targets
+                }
+                None => {
+                    log.approximations.push(format!(
+                        "{name}: seated on {}'s face, its draws taken as independent of {name}'s",
+                        seat.target
+                    ));
+                    target.draws(n, &mut ctx.rng).poses
+                }
+            };
+            let prior = particles
+                .fit_gaussian()
+                .map_err(|e| ExecError::Internal(e.to_string()))?;
+            let poses = particles
+                .poses()
+                .iter()
+                .zip(&targets)
+                .map(|(pose, t)| {
+                    let plane = Plane {
+                        point: (t * nalgebra::Point3::from(seat.face_point)).coords,
+                        normal: t.rotation * seat.face_normal,
+                        sigma_height: SEAT_SIGMA_HEIGHT,
+                        sigma_tilt: SEAT_SIGMA_TILT,
+                    };
+                    Rest::new(&prior, seat.face, plane).condition_draw(pose, &mut ctx.rng)
+                })
+                .collect();
+            Ok(Representation::Particles(
+                Particles::from_log_weights(poses, particles.weights().log_values().to_vec())
+                    .map_err(|e| ExecError::Internal(e.to_string()))?,
+            ))
+        }
+    }
 }
 
 /// `calibrate CAMERA handeye pairs=N`: the cell moves the pattern through
@@ -319,6 +529,8 @@ pub(super) fn grasp(
     let name = geometry.name.clone();
     out.subjects = vec![name.clone()];
     let located = in_base(ctx, &name, "grasp", &mut out.log)?;
+    // Picked up, it no longer sits on anything.
+    ctx.store.seat(&name, None);
     let fit = ctx.config.fit.clone();
     let gripper = &ctx.description.gripper;
     let pad_width = gripper.pad_width_m;
@@ -344,8 +556,7 @@ pub(super) fn grasp(
     };
     out.record.measured_width_m = Some(measured);
     // The prior in the gripper frame: each particle through its own draw of
-    // the robot's positioning error.
-    let base_from_gripper = ctx.tool_belief(&tool)?;
+    // the robot's positioning error, kept with it for the later steps.
     // A located belief is sampled through its camera: each particle with
     // its own draw of the camera's pose, kept, so that later steps can draw
     // other parts this camera located with the same camera error.
@@ -358,14 +569,15 @@ pub(super) fn grasp(
                 Some(CameraLink::Located {
                     camera,
                     camera_from_part,
+                    rest,
                 }),
-            ) => Some((camera.clone(), camera_from_part.clone())),
+            ) => Some((camera.clone(), camera_from_part.clone(), rest.clone())),
             _ => None,
         });
     let (in_base, camera_draws) = match located_by {
-        Some((camera, camera_from_part)) => {
+        Some((camera, camera_from_part, rest)) => {
             let cameras = ctx.camera_full(&camera)?.sample(particles, &mut ctx.rng);
-            let poses = through_camera(&cameras, &camera_from_part, &mut ctx.rng);
+            let poses = through_camera(&cameras, &camera_from_part, rest.as_deref(), &mut ctx.rng);
             out.log.conversions.push(format!(
                 "{name}: Gaussian -> {particles} particles, drawn through `{camera}` (its pose error kept per particle)"
             ));
@@ -381,12 +593,12 @@ pub(super) fn grasp(
             (in_base, None)
         }
     };
-    let tools = base_from_gripper.sample(in_base.len(), &mut ctx.rng);
+    let errors = ctx.robot_errors(in_base.len());
     let relative: Vec<Isometry3<f64>> = in_base
         .poses()
         .iter()
-        .zip(tools.poses())
-        .map(|(p, t)| t.inverse() * p)
+        .zip(&errors)
+        .map(|(p, e)| e.apply(&tool).inverse() * p)
         .collect();
     let prior = Particles::from_log_weights(relative, in_base.weights().log_values().to_vec())
         .map_err(|e| ExecError::Internal(e.to_string()))?;
@@ -434,12 +646,16 @@ pub(super) fn grasp(
                 camera,
                 base_from_camera: posterior.ancestors.iter().map(|&i| cameras[i]).collect(),
             });
+            let robot = Some(posterior.ancestors.iter().map(|&i| errors[i]).collect());
+            let particles = with_squeeze_tilt(posterior.particles, &mut ctx.rng)
+                .map_err(|e| ExecError::Internal(e.to_string()))?;
             ctx.store.set(
                 &name,
                 PartBelief {
                     frame: Frame::Gripper,
-                    representation: Representation::Particles(posterior.particles),
+                    representation: Representation::Particles(particles),
                     link,
+                    robot,
                 },
             );
             Ok(StepOutcome::Ok)
@@ -527,11 +743,11 @@ mod tests {
             panic!("a Gaussian stays a Gaussian");
         };
         // Hand computation: the tool turned 180° about x maps the held
-        // offset (0, 0, 0.03) to (0, 0, −0.03) below the tool; the robot's
-        // 0.3 mm adds 9e-8 m² on every axis; the rotation about x swaps the
-        // signs of y and z but not the variances.
+        // offset (0, 0, 0.03) to (0, 0, −0.03) below the tool; the arm's
+        // repeatability (10 µm) adds 1e-10 m² on every axis; the rotation
+        // about x swaps the signs of y and z but not the variances.
         assert!((g.mean().translation.vector - Vector3::new(0.5, 0.1, 0.17)).norm() < 1e-12);
-        let expected = Vector3::new(1e-8 + 9e-8, 4e-7 + 9e-8, 1e-8 + 9e-8);
+        let expected = Vector3::new(1e-8 + 1e-10, 4e-7 + 1e-10, 1e-8 + 1e-10);
         assert!(
             (g.cov_trans().diagonal() - expected).norm() < 1e-18,
             "{}",
@@ -563,9 +779,78 @@ mod tests {
             panic!("particles in the base expected");
         };
         let fitted = p.fit_gaussian().expect("particles");
-        // y: 4e-7 held + 9e-8 robot, within sampling error of 2000 particles.
+        // y: 4e-7 held + 1e-10 the arm's, within sampling error of 2000
+        // particles.
         let yy = fitted.cov_trans()[(1, 1)];
-        assert!((yy / 4.9e-7 - 1.0).abs() < 0.1, "{yy}");
+        assert!((yy / 4.001e-7 - 1.0).abs() < 0.1, "{yy}");
+    }
+
+    #[test]
+    fn a_seated_part_is_released_onto_its_targets_face() {
+        // obj2 held 3 mm off in height and tilted 1° about x in the hand's
+        // belief, seated on obj1's top face (z = +55 mm), its bottom face
+        // (z = −55 mm) on it; obj1 known to 0.1 mm in height, 0.02° in tilt.
+        let held = PoseGaussian::new(
+            Isometry3::new(Vector3::new(0.0, 0.0, 0.033), Vector3::x() * 0.0175),
+            Matrix3::from_diagonal(&Vector3::new(3e-4, 3e-4, 1e-6)),
+            Matrix3::from_diagonal(&Vector3::new(1e-8, 4e-7, 9e-6)),
+        )
+        .expect("valid");
+        let particles = held.sample(4000, &mut rand::rngs::StdRng::seed_from_u64(3));
+        let target = PoseGaussian::new(
+            Isometry3::translation(0.5, 0.1, -0.1),
+            Matrix3::identity() * (0.02f64.to_radians()).powi(2),
+            Matrix3::from_diagonal(&Vector3::new(1e-6, 1e-6, 1e-8)),
+        )
+        .expect("valid");
+        let mut cell = ScriptedCell::new().with_tool_pose(tool());
+        let belief = with_context(&mut cell, Representation::Particles(particles), |ctx| {
+            ctx.store.set(
+                "obj1",
+                PartBelief::new(Frame::Base, Representation::Gaussian(target.clone())),
+            );
+            ctx.store.seat(
+                "obj2",
+                Some(Seat {
+                    target: "obj1".to_string(),
+                    face_point: Vector3::new(0.0, 0.0, 0.055),
+                    face_normal: Vector3::z(),
+                    face: crate::estimate::surface::Face {
+                        axis: -Vector3::z(),
+                        half: 0.055,
+                        name: "-z",
+                    },
+                }),
+            );
+            let done = finish(ctx, StepDetails::Release, |ctx, out| release(ctx, 0, out));
+            assert!(done.expect("runs").outcome.is_ok());
+            ctx.store.get("obj2").cloned()
+        });
+        let Some(PartBelief {
+            representation: Representation::Particles(p),
+            ..
+        }) = belief
+        else {
+            panic!("particles expected");
+        };
+        let g = p.fit_gaussian().expect("particles");
+        // On the face: the centre 55 mm above obj1's top (z = −0.045 m),
+        // its height σ obj1's 0.1 mm with the seat's 20 µm, its tilts
+        // obj1's 0.02° with the seat's 0.2 mrad (3000-draw tolerance 10 %).
+        assert!(
+            (g.mean().translation.z - 0.01).abs() < 2e-5,
+            "{}",
+            g.mean().translation.z
+        );
+        let sz = g.cov_trans()[(2, 2)].sqrt();
+        assert!((sz / (1e-8f64 + 4e-10).sqrt() - 1.0).abs() < 0.1, "{sz}");
+        let tilt = (0.02f64.to_radians().powi(2) + 4e-8).sqrt();
+        for axis in 0..2 {
+            let s = g.cov_rot()[(axis, axis)].sqrt();
+            assert!((s / tilt - 1.0).abs() < 0.1, "{axis}: {s} vs {tilt}");
+        }
+        // Its turn about the vertical stays the hand's (1 mrad).
+        assert!((g.cov_rot()[(2, 2)].sqrt() / 1e-3 - 1.0).abs() < 0.1);
     }
 
     #[test]

@@ -3,6 +3,7 @@
 //! particles recorded as they happen.
 
 use crate::belief::{FitConfig, FitReport, Fitted, Particles, PoseGaussian};
+use crate::estimate::surface::Rest;
 use nalgebra::Isometry3;
 use rand::rngs::StdRng;
 use schemars::JsonSchema;
@@ -34,12 +35,16 @@ pub enum Representation {
 /// either's pose in the base.
 #[derive(Debug, Clone, PartialEq)]
 pub enum CameraLink {
-    /// A located Gaussian: `base_from_part = base_from_camera ∘ camera_from_part`.
+    /// A located Gaussian: `base_from_part = base_from_camera ∘ camera_from_part`,
+    /// conditioned on the table when it stands there.
     Located {
         /// The camera.
         camera: String,
         /// The camera's own estimate.
         camera_from_part: PoseGaussian,
+        /// The part resting on the table, which every draw through the
+        /// camera is conditioned on.
+        rest: Option<Box<Rest>>,
     },
     /// Particles drawn jointly with the camera's pose: particle `i` was
     /// drawn with the camera at `base_from_camera[i]`.
@@ -60,6 +65,59 @@ pub struct PartBelief {
     pub representation: Representation,
     /// The camera whose pose error it shares, if any.
     pub link: Option<CameraLink>,
+    /// For particles of a held part: the robot's positioning error each
+    /// was drawn with at the grasp ([`RobotError`]), one per particle. The
+    /// error is one error of the arm, shared by every pose it takes while
+    /// it holds the part, so later steps draw the tool with the same error.
+    pub robot: Option<Vec<RobotError>>,
+}
+
+/// One draw of the robot's positioning error, the arm's absolute-accuracy
+/// error: the tool truly stands at the commanded (or read) pose with this
+/// error applied, its translation added and its rotation left-multiplied
+/// (the perturbation of [`PoseGaussian`]). It is the same error at every
+/// pose the arm takes in a run (an arm is repeatable, its kinematic model
+/// is not exact), so where a chain of steps goes through the arm twice
+/// (grasp, then insert or release) the error cancels as far as the two
+/// poses' orientations agree.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RobotError(pub Isometry3<f64>);
+
+impl RobotError {
+    /// `n` draws for an arm with these σ (rad, m), independent per axis.
+    pub fn draw(n: usize, sigma_rot: f64, sigma_trans: f64, rng: &mut StdRng) -> Vec<RobotError> {
+        let spread = PoseGaussian::new(
+            Isometry3::identity(),
+            nalgebra::Matrix3::identity() * sigma_rot.powi(2),
+            nalgebra::Matrix3::identity() * sigma_trans.powi(2),
+        )
+        .unwrap_or_else(|_| PoseGaussian::exact(Isometry3::identity()));
+        spread
+            .sample(n, rng)
+            .poses()
+            .iter()
+            .map(|&e| RobotError(e))
+            .collect()
+    }
+
+    /// Where the tool truly is when the arm stands at `tool`.
+    pub fn apply(&self, tool: &Isometry3<f64>) -> Isometry3<f64> {
+        Isometry3::from_parts(
+            nalgebra::Translation3::from(tool.translation.vector + self.0.translation.vector),
+            self.0.rotation * tool.rotation,
+        )
+    }
+}
+
+/// Draws of a belief with the shared errors each was drawn with.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Draws {
+    /// The poses.
+    pub poses: Vec<Isometry3<f64>>,
+    /// The camera pose of each, when the belief keeps them.
+    pub cameras: Option<CameraDraws>,
+    /// The robot's error of each, when the belief keeps them.
+    pub robot: Option<Vec<RobotError>>,
 }
 
 impl PartBelief {
@@ -69,6 +127,7 @@ impl PartBelief {
             frame,
             representation,
             link: None,
+            robot: None,
         }
     }
 
@@ -80,11 +139,16 @@ impl PartBelief {
         }
     }
 
-    /// `n` draws of the belief's poses, with the camera pose each was drawn
-    /// with when the belief keeps them (particles drawn through a camera).
-    pub fn draws(&self, n: usize, rng: &mut StdRng) -> (Vec<Isometry3<f64>>, Option<CameraDraws>) {
+    /// `n` draws of the belief's poses, with the camera pose and the robot
+    /// error each was drawn with when the belief keeps them (particles
+    /// drawn through a camera, or held).
+    pub fn draws(&self, n: usize, rng: &mut StdRng) -> Draws {
         match &self.representation {
-            Representation::Gaussian(g) => (g.sample(n, rng).poses().to_vec(), None),
+            Representation::Gaussian(g) => Draws {
+                poses: g.sample(n, rng).poses().to_vec(),
+                cameras: None,
+                robot: None,
+            },
             Representation::Particles(p) => {
                 let picks = p.weights().systematic_indices(n, rng);
                 let poses = picks.iter().map(|&i| p.poses()[i]).collect();
@@ -98,7 +162,17 @@ impl PartBelief {
                     }),
                     _ => None,
                 };
-                (poses, cameras)
+                let robot = match &self.robot {
+                    Some(errors) if errors.len() == p.len() => {
+                        Some(picks.iter().map(|&i| errors[i]).collect())
+                    }
+                    _ => None,
+                };
+                Draws {
+                    poses,
+                    cameras,
+                    robot,
+                }
             }
         }
     }
@@ -115,25 +189,50 @@ pub struct CameraDraws {
 
 /// The one way to draw a part jointly with others through a shared camera:
 /// with each given draw of the camera's pose, a draw of the camera's own
-/// estimate of the part, composed (`base_from_camera ∘ camera_from_part`).
-/// Parts drawn with the same camera draws share the camera's pose error.
+/// estimate of the part, composed (`base_from_camera ∘ camera_from_part`),
+/// then conditioned on the table when the part rests on it (`rest`), each
+/// draw with its own draw of the table's error. Parts drawn with the same
+/// camera draws share the camera's pose error.
 pub fn through_camera(
     base_from_camera: &[Isometry3<f64>],
     camera_from_part: &PoseGaussian,
+    rest: Option<&Rest>,
     rng: &mut StdRng,
 ) -> Vec<Isometry3<f64>> {
     let seen = camera_from_part.sample(base_from_camera.len(), rng);
     base_from_camera
         .iter()
         .zip(seen.poses())
-        .map(|(c, p)| c * p)
+        .map(|(c, p)| {
+            let drawn = c * p;
+            match rest {
+                Some(rest) => rest.condition_draw(&drawn, rng),
+                None => drawn,
+            }
+        })
         .collect()
+}
+
+/// Where a part sits on another after an insertion: its face on the
+/// other's, which a release conditions its belief on (the paper's known
+/// surface, a part's face instead of the table).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Seat {
+    /// The part it sits on.
+    pub target: String,
+    /// A point of the target's face it sits on (target frame, m).
+    pub face_point: nalgebra::Vector3<f64>,
+    /// The face's outward normal (target frame, unit).
+    pub face_normal: nalgebra::Vector3<f64>,
+    /// The seated part's face on it (its own frame).
+    pub face: crate::estimate::surface::Face,
 }
 
 /// Every part's belief, by part name.
 #[derive(Debug, Clone, Default)]
 pub struct BeliefStore {
     beliefs: BTreeMap<String, PartBelief>,
+    seats: BTreeMap<String, Seat>,
 }
 
 impl BeliefStore {
@@ -176,6 +275,20 @@ impl BeliefStore {
         self.beliefs.insert(part.to_string(), belief);
     }
 
+    /// Records that `part` sits on another ([`Seat`]), or that it no longer
+    /// does (`None`).
+    pub fn seat(&mut self, part: &str, seat: Option<Seat>) {
+        match seat {
+            Some(seat) => self.seats.insert(part.to_string(), seat),
+            None => self.seats.remove(part),
+        };
+    }
+
+    /// Where `part` sits, if on another part.
+    pub fn seat_of(&self, part: &str) -> Option<&Seat> {
+        self.seats.get(part)
+    }
+
     /// Every part with a belief, by name.
     pub fn iter(&self) -> impl Iterator<Item = (&String, &PartBelief)> {
         self.beliefs.iter()
@@ -193,8 +306,9 @@ impl BeliefStore {
         let belief = self.beliefs.get_mut(part)?;
         if matches!(belief.representation, Representation::Particles(_)) {
             belief.representation = Representation::Gaussian(gaussian.clone());
-            // Per-particle camera draws mean nothing for the fit.
+            // Per-particle draws mean nothing for the fit.
             belief.link = None;
+            belief.robot = None;
         }
         Some((frame, gaussian))
     }
@@ -216,6 +330,7 @@ impl BeliefStore {
                     .push(format!("{part}: Gaussian -> {n} particles"));
                 belief.representation = Representation::Particles(particles.clone());
                 belief.link = None;
+                belief.robot = None;
                 Some((belief.frame, particles))
             }
         }

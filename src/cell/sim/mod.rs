@@ -70,6 +70,8 @@ pub struct SimCell {
     extremes: Extremes,
     /// The hand's position after the last physics step (for its speed).
     last_hand: Option<Vector3<f64>>,
+    /// The seed of this run's table: its true height and tilts.
+    table_seed: u64,
 }
 
 fn standard_normal(rng: &mut StdRng) -> Vector3<f64> {
@@ -121,7 +123,27 @@ impl SimCell {
             tare_torque: Vector3::zeros(),
             extremes: Extremes::default(),
             last_hand: None,
+            table_seed: seed ^ 0x7ab1_e7ab_1e7a_b1e7,
         }
+    }
+
+    /// How this run's table stands off its description: a rigid motion of
+    /// the nominal world (the described height and level), drawn from the
+    /// description's σ about its centre. Parts on the table, clamped ones
+    /// included, move with it; the cameras do not.
+    fn table_motion(&self) -> Isometry3<f64> {
+        let Some(table) = &self.description.table else {
+            return Isometry3::identity();
+        };
+        let mut rng = StdRng::seed_from_u64(self.table_seed);
+        let z = standard_normal(&mut rng);
+        let centre = Vector3::new(table.centre_xy_m[0], table.centre_xy_m[1], 0.0);
+        let tilt =
+            UnitQuaternion::from_scaled_axis(Vector3::new(z.x, z.y, 0.0) * table.sigma_tilt_rad);
+        let up = table.height_m + table.sigma_height_m * z.z;
+        // Tilted about the centre, then up to its height.
+        Isometry3::from_parts(Translation3::from(centre + Vector3::z() * up), tilt)
+            * Isometry3::from_parts(Translation3::from(-centre), UnitQuaternion::identity())
     }
 
     fn world(&mut self) -> Result<&mut SimWorld, CellError> {
@@ -413,8 +435,10 @@ impl Cell for SimCell {
         let settings = self.description.sim.clone();
         let opening = self.description.gripper.max_opening_m;
         let mut world = SimWorld::new(&settings, &park_pose(), opening);
+        let table = self.table_motion();
+        world.set_table(&table);
         for (index, part) in parts.iter().enumerate() {
-            let pose = self.placement(index, part);
+            let pose = table * self.placement(index, part);
             world.add_part(part, &pose, &settings);
         }
         // The cameras stand where the description says, up to its own
@@ -679,14 +703,12 @@ impl Cell for SimCell {
         }))
     }
 
+    /// Where the hand is, as the arm reads it: consistently (its
+    /// repeatability is µm). Its absolute error does not show: the cameras
+    /// and the table are stated in the arm's own frame (hand-eye
+    /// calibration, a survey with the probe), where it cancels.
     fn tool_pose(&mut self) -> Result<Isometry3<f64>, CellError> {
-        let sigma = self.description.robot.position_sigma_m;
-        let hand = self.world()?.hand_pose();
-        let error = standard_normal(&mut self.rng) * sigma;
-        Ok(Isometry3::from_parts(
-            Translation3::from(hand.translation.vector + error),
-            hand.rotation,
-        ))
+        self.world().map(|w| w.hand_pose())
     }
 
     fn open_gripper(&mut self, width: f64) -> Result<(), CellError> {

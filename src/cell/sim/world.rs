@@ -65,6 +65,8 @@ pub struct SimPart {
 pub struct SimWorld {
     pub physics: PhysicsWorld,
     pub parts: BTreeMap<String, SimPart>,
+    /// The table, a fixed box whose top is the table's surface.
+    pub table: RigidBodyHandle,
     pub wrist: RigidBodyHandle,
     pub hand: RigidBodyHandle,
     pub pads: [RigidBodyHandle; 2],
@@ -87,6 +89,9 @@ fn surface(builder: ColliderBuilder, friction: f64) -> ColliderBuilder {
         .friction_combine_rule(CoefficientCombineRule::Min)
 }
 
+/// Half the table's thickness (m).
+const TABLE_HALF_THICKNESS: f64 = 0.02;
+
 impl SimWorld {
     /// An empty cell: the table (top at z = 0) and the hand parked at
     /// `tool` with its pads open to `max_opening` (m), the gripper's stroke.
@@ -107,10 +112,14 @@ impl SimWorld {
 
         let table = physics
             .bodies
-            .insert(RigidBodyBuilder::fixed().translation(Vector::new(0.5, 0.0, -0.02)));
+            .insert(RigidBodyBuilder::fixed().translation(Vector::new(
+                0.5,
+                0.0,
+                -TABLE_HALF_THICKNESS,
+            )));
         physics.colliders.insert_with_parent(
             surface(
-                ColliderBuilder::cuboid(0.6, 0.6, 0.02),
+                ColliderBuilder::cuboid(0.6, 0.6, TABLE_HALF_THICKNESS),
                 settings.table_friction,
             )
             .build(),
@@ -198,6 +207,7 @@ impl SimWorld {
         let mut world = SimWorld {
             physics,
             parts: BTreeMap::new(),
+            table,
             wrist,
             hand,
             pads,
@@ -267,6 +277,15 @@ impl SimWorld {
             );
         }
         self.parts.insert(geometry.name.clone(), SimPart { body });
+    }
+
+    /// Moves the table rigidly by `moved` from its nominal place (level,
+    /// top at z = 0); before any part is added.
+    pub fn set_table(&mut self, moved: &Isometry3<f64>) {
+        let body = moved * Isometry3::translation(0.5, 0.0, -TABLE_HALF_THICKNESS);
+        if let Some(table) = self.physics.bodies.get_mut(self.table) {
+            table.set_position(convert::pose(&body), true);
+        }
     }
 
     /// Advances the world by one step. The left pad follows the mirror of

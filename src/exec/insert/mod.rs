@@ -50,7 +50,8 @@ mod search;
 use crate::belief::PoseGaussian;
 use crate::cell::{FeatureGeometry, GuardedMove, GuardedOutcome, PartGeometry, StopCondition};
 use crate::check::Insert;
-use crate::exec::store::PartBelief;
+use crate::estimate::surface::Face;
+use crate::exec::store::{PartBelief, Seat};
 use crate::exec::trace::StepOutcome;
 use crate::exec::{Context, ExecError, Step, Stop};
 use crate::plan::insert::{PairPoints, clearance, feature_end};
@@ -244,11 +245,28 @@ pub(super) fn insert(
     if !outcome.is_ok() {
         return Ok(outcome);
     }
+    // Home: the held part's face sits on the target's, which its release
+    // conditions on.
+    let sign = |z: f64| if z >= 0.0 { 1.0 } else { -1.0 };
+    let (m, t) = (&s.moving_feature.position, &s.target_feature.position);
+    ctx.store.seat(
+        &s.moving.name,
+        Some(Seat {
+            target: s.target.name.clone(),
+            face_point: *t,
+            face_normal: Vector3::z() * sign(t.z),
+            face: Face {
+                axis: Vector3::z() * sign(m.z),
+                half: m.z.abs(),
+                name: if m.z >= 0.0 { "+z" } else { "-z" },
+            },
+        }),
+    );
     // In, the relative position is known to the clearance: uniform over a
     // disc of radius c, σ = c/2 per axis.
     record.relative_sigma_after_m = Some(s.clearance / 2.0);
     out.log.approximations.push(format!(
-        "{} on {}: the relative position collapsed to the clearance (σ {:.2} mm); the parts' own beliefs are not fused with it",
+        "{} on {}: the relative position collapsed to the clearance (σ {:.2} mm); the parts' own beliefs are not fused with it (the release seats the part on the target's face)",
         s.moving.name,
         s.target.name,
         s.clearance / 2.0 * 1e3

@@ -71,7 +71,7 @@ pub(super) fn plan(
         (s.moving_out, s.target_out),
     );
     let draws = relative_draws(ctx, s, &first, &contact_tool, out)?;
-    let truth = Truth::at(ctx, s, &contact_tool);
+    let truth = Truth::at(ctx, s, &tool, &contact_tool);
     let w = insert
         .search
         .pitch
@@ -139,10 +139,22 @@ fn relative_draws(
     contact_tool: &Isometry3<f64>,
     out: &mut Step<InsertRecord>,
 ) -> Result<OffsetDraws, ExecError> {
-    let base_from_gripper = ctx.tool_belief(contact_tool)?;
     let n = OFFSET_SAMPLES;
-    let tools = base_from_gripper.sample(n, &mut ctx.rng);
-    let (parts, cameras) = s.held.draws(n, &mut ctx.rng);
+    let held = s.held.draws(n, &mut ctx.rng);
+    let (parts, cameras) = (held.poses, held.cameras);
+    // The tool with the arm's error each held particle was grasped with:
+    // the same arm, the same error.
+    let errors = match held.robot {
+        Some(errors) => errors,
+        None => {
+            out.log.approximations.push(format!(
+                "{}: the arm's error at the grasp is not kept; drawn afresh for the insertion",
+                s.moving.name
+            ));
+            ctx.robot_errors(n)
+        }
+    };
+    let tools: Vec<Isometry3<f64>> = errors.iter().map(|e| e.apply(contact_tool)).collect();
     let target_link = ctx.store.get(&s.target.name).and_then(|b| b.link.clone());
     let (moving_name, target_name) = (&s.moving.name, &s.target.name);
     let targets: Vec<Isometry3<f64>> = match (&cameras, target_link) {
@@ -151,6 +163,7 @@ fn relative_draws(
             Some(CameraLink::Located {
                 camera,
                 camera_from_part,
+                rest,
             }),
         ) if held_camera.camera == camera => {
             out.log.approximations.push(format!(
@@ -159,6 +172,7 @@ fn relative_draws(
             through_camera(
                 &held_camera.base_from_camera,
                 &camera_from_part,
+                rest.as_deref(),
                 &mut ctx.rng,
             )
         }
@@ -170,7 +184,7 @@ fn relative_draws(
         }
     };
     Ok(offset_draws(
-        tools.poses(),
+        &tools,
         &parts,
         &targets,
         first,
@@ -182,7 +196,9 @@ fn relative_draws(
 /// For the trace only: where the held features truly are relative to the
 /// target's at the planned contact pose, when the cell knows (estimators
 /// never see it). The held part rides in the hand, which goes where it is
-/// sent.
+/// sent up to the arm's error: the truth gives the hand's true pose now
+/// (the held part's pose in the base and in the hand), the arm its reading
+/// `tool`, and the hand at contact is off the planned pose as much.
 struct Truth {
     /// The first held feature's offset from its mate (target plane, m).
     offset: Option<Vector2<f64>>,
@@ -191,12 +207,23 @@ struct Truth {
 }
 
 impl Truth {
-    fn at(ctx: &Context<'_>, s: &Setup, contact_tool: &Isometry3<f64>) -> Truth {
+    fn at(
+        ctx: &Context<'_>,
+        s: &Setup,
+        tool: &Isometry3<f64>,
+        contact_tool: &Isometry3<f64>,
+    ) -> Truth {
         let truly = |point: &Vector3<f64>| {
             let t = ctx.truth()?;
             let held = t.part_in_gripper(&s.moving.name)?;
+            let hand = t.part_in_base(&s.moving.name)? * held.inverse();
+            let error = hand.translation.vector - tool.translation.vector;
+            let contact = Isometry3::from_parts(
+                (contact_tool.translation.vector + error).into(),
+                hand.rotation * tool.rotation.inverse() * contact_tool.rotation,
+            );
             let b = t.part_in_base(&s.target.name)?;
-            Some(b.inverse() * ((contact_tool * held) * Point3::from(*point)))
+            Some(b.inverse() * ((contact * held) * Point3::from(*point)))
         };
         let first = truly(&s.moving_point);
         let misalignment = s.second.as_ref().and_then(|second| {

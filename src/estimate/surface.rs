@@ -1,0 +1,384 @@
+//! A part resting on a known plane: the plane fixes the part's height and
+//! its two tilts, and nothing else. The paper: "since we assume the table
+//! plane to be known, we then project Obj2 uncertainty region onto this
+//! surface".
+//!
+//! The measurement is the contact of a face of the part with the plane:
+//! the distance of the part's centre from the plane is the face's
+//! half-extent, and the face's outward normal is the plane's inward one.
+//! In the perturbations of [`PoseGaussian`] (left, world axes) the first is
+//! linear in the translation, `h₁ = n·(t − p) − h`, and the second is
+//! `h₂ = (u·d, v·d)` for the face normal `d = R a` and a basis `u, v` of the
+//! plane, with `∂h₂/∂ξ_R = [(d × u)ᵀ; (d × v)ᵀ]`. The plane's own
+//! uncertainty is the measurement noise: σ of its height at the part and σ
+//! of each tilt. The update is an iterated extended Kalman filter (the
+//! rotation relinearised about each new estimate), and the same update
+//! conditions a single draw of the prior with a draw of the plane's noise
+//! (the ensemble form), so draws made jointly with other parts stay joint.
+//!
+//! Whether the part rests on the plane at all is a test, not an
+//! assumption: the innovation's NIS (3 degrees of freedom) must be below
+//! [`GATE_NIS`]; a part standing on another part, or leaning, fails it and
+//! is left as it was.
+
+use crate::belief::PoseGaussian;
+use nalgebra::{Isometry3, Matrix2, Matrix3, RowVector3, UnitQuaternion, Vector2, Vector3};
+use rand::Rng;
+use rand::RngExt;
+use rand_distr::StandardNormal;
+
+/// χ² with 3 degrees of freedom at 99.9 %: beyond it the part is taken as
+/// not resting on the plane.
+pub const GATE_NIS: f64 = 16.27;
+
+/// Relinearisations of the rotation.
+const ITERATIONS: usize = 4;
+
+/// A plane known up to its height and tilt.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Plane {
+    /// A point of it, under the part (m).
+    pub point: Vector3<f64>,
+    /// Its normal, out of the surface (unit).
+    pub normal: Vector3<f64>,
+    /// σ of its height at `point` along the normal (m).
+    pub sigma_height: f64,
+    /// σ of each of its two tilts (rad).
+    pub sigma_tilt: f64,
+}
+
+/// Which face of the part rests on the plane: a part-frame axis (unit,
+/// outward) and the half-extent along it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Face {
+    /// The face's outward normal in the part's frame.
+    pub axis: Vector3<f64>,
+    /// The part's half-extent along it (m).
+    pub half: f64,
+    /// Its name (`-z`, `+x`, …).
+    pub name: &'static str,
+}
+
+impl Face {
+    /// The face of a box (half-extents `half`) that faces down the plane's
+    /// normal most at `pose`, with the cosine of its angle to it.
+    pub fn lowest(
+        pose: &Isometry3<f64>,
+        half: &Vector3<f64>,
+        normal: &Vector3<f64>,
+    ) -> (Face, f64) {
+        const NAMES: [[&str; 2]; 3] = [["+x", "-x"], ["+y", "-y"], ["+z", "-z"]];
+        let mut best = (
+            Face {
+                axis: -Vector3::z(),
+                half: half.z,
+                name: "-z",
+            },
+            f64::NEG_INFINITY,
+        );
+        for k in 0..3 {
+            for (s, sign) in [1.0, -1.0].into_iter().enumerate() {
+                let mut axis = Vector3::zeros();
+                axis[k] = sign;
+                let alignment = -(pose.rotation * axis).dot(normal);
+                if alignment > best.1 {
+                    best = (
+                        Face {
+                            axis,
+                            half: half[k],
+                            name: NAMES[k][s],
+                        },
+                        alignment,
+                    );
+                }
+            }
+        }
+        best
+    }
+}
+
+/// A belief conditioned on resting on a plane, and how the conditioning
+/// went.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Rest {
+    /// The plane.
+    pub plane: Plane,
+    /// The face on it.
+    pub face: Face,
+    /// The prior's covariances, which every draw's gain is computed from.
+    prior_rot: Matrix3<f64>,
+    prior_trans: Matrix3<f64>,
+    /// The innovation's NIS at the prior's mean (3 degrees of freedom).
+    pub nis: f64,
+}
+
+/// A basis of the plane.
+fn basis(normal: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+    let seed = if normal.x.abs() < 0.9 {
+        Vector3::x()
+    } else {
+        Vector3::y()
+    };
+    let u = normal.cross(&seed).normalize();
+    (u, normal.cross(&u))
+}
+
+impl Rest {
+    /// The conditioning of `prior` on `face` resting on `plane`; the NIS
+    /// says whether the part rests there ([`Rest::rests`]).
+    pub fn new(prior: &PoseGaussian, face: Face, plane: Plane) -> Rest {
+        let mut rest = Rest {
+            plane,
+            face,
+            prior_rot: *prior.cov_rot(),
+            prior_trans: *prior.cov_trans(),
+            nis: 0.0,
+        };
+        let (h1, h2) = rest.residuals(prior.mean());
+        let (ht, s1) = rest.translation_gain_terms();
+        let _ = ht;
+        let (hr, _) = rest.rotation_jacobian(prior.mean());
+        let s2 =
+            hr * rest.prior_rot * hr.transpose() + Matrix2::identity() * plane.sigma_tilt.powi(2);
+        let nis2 = s2
+            .try_inverse()
+            .map_or(f64::INFINITY, |inv| (h2.transpose() * inv * h2)[(0, 0)]);
+        rest.nis = if s1 > 0.0 {
+            h1 * h1 / s1 + nis2
+        } else {
+            f64::INFINITY
+        };
+        rest
+    }
+
+    /// Whether the part rests on the plane (the NIS within the gate).
+    pub fn rests(&self) -> bool {
+        self.nis.is_finite() && self.nis <= GATE_NIS
+    }
+
+    /// `h₁` (m) and `h₂` at a pose.
+    fn residuals(&self, pose: &Isometry3<f64>) -> (f64, Vector2<f64>) {
+        let n = self.plane.normal;
+        let h1 = n.dot(&(pose.translation.vector - self.plane.point)) - self.face.half;
+        let d = pose.rotation * self.face.axis;
+        let (u, v) = basis(&n);
+        (h1, Vector2::new(u.dot(&d), v.dot(&d)))
+    }
+
+    /// `∂h₁/∂ξ_t` and its innovation variance.
+    fn translation_gain_terms(&self) -> (RowVector3<f64>, f64) {
+        let ht = self.plane.normal.transpose();
+        let s = (ht * self.prior_trans * ht.transpose())[(0, 0)] + self.plane.sigma_height.powi(2);
+        (ht, s)
+    }
+
+    /// `∂h₂/∂ξ_R` at a pose.
+    fn rotation_jacobian(&self, pose: &Isometry3<f64>) -> (nalgebra::Matrix2x3<f64>, Vector3<f64>) {
+        let d = pose.rotation * self.face.axis;
+        let (u, v) = basis(&self.plane.normal);
+        let mut h = nalgebra::Matrix2x3::zeros();
+        h.set_row(0, &d.cross(&u).transpose());
+        h.set_row(1, &d.cross(&v).transpose());
+        (h, d)
+    }
+
+    /// The pose conditioned on the measurement `(z₁, z₂)` (the plane's noise
+    /// draw, zero for the mean) from `start`, with the gains of the prior's
+    /// covariances: the translation in one step (it is linear), the
+    /// rotation relinearised [`ITERATIONS`] times. Returns the pose and the
+    /// last gains.
+    fn condition(
+        &self,
+        start: &Isometry3<f64>,
+        z1: f64,
+        z2: Vector2<f64>,
+    ) -> (
+        Isometry3<f64>,
+        Vector3<f64>,
+        nalgebra::Matrix3x2<f64>,
+        nalgebra::Matrix2x3<f64>,
+    ) {
+        let (ht, s1) = self.translation_gain_terms();
+        let kt = self.prior_trans * ht.transpose() / s1;
+        let (h1, _) = self.residuals(start);
+        let translation = start.translation.vector + kt * (z1 - h1);
+        let r0 = start.rotation;
+        let mut xi = Vector3::zeros();
+        let mut kr = nalgebra::Matrix3x2::zeros();
+        let mut hr_last = nalgebra::Matrix2x3::zeros();
+        for _ in 0..ITERATIONS {
+            let pose = Isometry3::from_parts(
+                translation.into(),
+                UnitQuaternion::from_scaled_axis(xi) * r0,
+            );
+            let (hr, _) = self.rotation_jacobian(&pose);
+            let (_, h2) = self.residuals(&pose);
+            let s2 = hr * self.prior_rot * hr.transpose()
+                + Matrix2::identity() * self.plane.sigma_tilt.powi(2);
+            let Some(inv) = s2.try_inverse() else {
+                break;
+            };
+            kr = self.prior_rot * hr.transpose() * inv;
+            hr_last = hr;
+            xi = kr * (z2 - h2 + hr * xi);
+        }
+        (
+            Isometry3::from_parts(
+                translation.into(),
+                UnitQuaternion::from_scaled_axis(xi) * r0,
+            ),
+            kt,
+            kr,
+            hr_last,
+        )
+    }
+
+    /// The Gaussian posterior: the mean conditioned on a noiseless
+    /// measurement, the covariances `(I − K H) P`.
+    pub fn posterior(&self, prior: &PoseGaussian) -> PoseGaussian {
+        let (mean, kt, kr, hr) = self.condition(prior.mean(), 0.0, Vector2::zeros());
+        let ht = self.plane.normal.transpose();
+        let sym = |m: Matrix3<f64>| (m + m.transpose()) / 2.0;
+        let cov_trans = sym((Matrix3::identity() - kt * ht) * self.prior_trans);
+        let cov_rot = sym((Matrix3::identity() - kr * hr) * self.prior_rot);
+        PoseGaussian::new(mean, cov_rot, cov_trans).unwrap_or_else(|_| prior.clone())
+    }
+
+    /// One draw of the prior conditioned with one draw of the plane's
+    /// noise: a draw of the posterior (exactly so for a linear measurement),
+    /// which keeps whatever the prior draw shares with other draws.
+    pub fn condition_draw<R: Rng + RngExt + ?Sized>(
+        &self,
+        draw: &Isometry3<f64>,
+        rng: &mut R,
+    ) -> Isometry3<f64> {
+        let z1 = rng.sample::<f64, _>(StandardNormal) * self.plane.sigma_height;
+        let z2 = Vector2::new(
+            rng.sample::<f64, _>(StandardNormal),
+            rng.sample::<f64, _>(StandardNormal),
+        ) * self.plane.sigma_tilt;
+        self.condition(draw, z1, z2).0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::belief::moments::mean_cov;
+    use rand::SeedableRng;
+    use rand::rngs::StdRng;
+
+    fn table() -> Plane {
+        Plane {
+            point: Vector3::new(0.5, 0.0, 0.0),
+            normal: Vector3::z(),
+            sigma_height: 1e-4,
+            sigma_tilt: 5e-4,
+        }
+    }
+
+    /// A 20 × 50 × 110 mm box seen 2 mm too high and tilted 3° by a rough
+    /// camera.
+    fn rough() -> PoseGaussian {
+        PoseGaussian::new(
+            Isometry3::new(
+                Vector3::new(0.5, 0.0, 0.057),
+                Vector3::new(0.05, -0.02, 0.3),
+            ),
+            Matrix3::from_diagonal(&Vector3::new(0.0076, 0.0076, 0.0076)),
+            Matrix3::from_diagonal(&Vector3::new(25e-6, 25e-6, 25e-6)),
+        )
+        .expect("valid")
+    }
+
+    #[test]
+    fn the_standing_face_is_found_and_the_height_and_tilts_come_from_the_plane() {
+        let half = Vector3::new(0.01, 0.025, 0.055);
+        let prior = rough();
+        let (face, alignment) = Face::lowest(prior.mean(), &half, &Vector3::z());
+        assert_eq!(face.name, "-z");
+        assert!(alignment > 0.99);
+        let rest = Rest::new(&prior, face, table());
+        assert!(rest.rests(), "NIS {}", rest.nis);
+        let post = rest.posterior(&prior);
+        // The centre at the half height, the face level, to the plane's σ.
+        assert!((post.mean().translation.z - 0.055).abs() < 1e-6);
+        let down = post.mean().rotation * Vector3::new(0.0, 0.0, -1.0);
+        // (The prior keeps a share σ²_plane/σ²_prior of its tilt: 2 µrad.)
+        assert!((down + Vector3::z()).norm() < 1e-5, "{down}");
+        // σ(z) is the plane's (prior 5 mm), the tilts the plane's (prior 5°);
+        // x, y and the turn about z are untouched.
+        assert!((post.cov_trans()[(2, 2)].sqrt() / 1e-4 - 1.0).abs() < 0.01);
+        assert!((post.cov_rot()[(0, 0)].sqrt() / 5e-4 - 1.0).abs() < 0.02);
+        assert!((post.cov_rot()[(1, 1)].sqrt() / 5e-4 - 1.0).abs() < 0.02);
+        assert!((post.cov_rot()[(2, 2)] / 0.0076 - 1.0).abs() < 0.02);
+        assert_eq!(post.cov_trans()[(0, 0)], 25e-6);
+        // The yaw stays the camera's.
+        let yaw = |p: &Isometry3<f64>| {
+            let x = p.rotation * Vector3::x();
+            x.y.atan2(x.x)
+        };
+        assert!((yaw(post.mean()) - yaw(prior.mean())).abs() < 2e-3);
+    }
+
+    #[test]
+    fn a_part_on_another_part_does_not_rest_on_the_table() {
+        let mut prior = rough();
+        let lifted = Isometry3::translation(0.0, 0.0, 0.11) * prior.mean();
+        prior =
+            PoseGaussian::new(lifted, *prior.cov_rot(), Matrix3::identity() * 1e-6).expect("valid");
+        let (face, _) = Face::lowest(
+            prior.mean(),
+            &Vector3::new(0.01, 0.025, 0.055),
+            &Vector3::z(),
+        );
+        let rest = Rest::new(&prior, face, table());
+        assert!(!rest.rests(), "NIS {}", rest.nis);
+    }
+
+    /// Monte Carlo: draws of a joint prior conditioned one by one have the
+    /// Gaussian posterior's moments (tolerance: 5 % on σ with 4000 draws,
+    /// three times the sampling error).
+    #[test]
+    fn conditioned_draws_have_the_posterior_moments() {
+        let prior = PoseGaussian::new(
+            Isometry3::new(
+                Vector3::new(0.5, 0.0, 0.0565),
+                Vector3::new(0.004, -0.003, 0.3),
+            ),
+            Matrix3::new(2e-5, 5e-6, 0.0, 5e-6, 3e-5, 0.0, 0.0, 0.0, 1e-5),
+            Matrix3::new(2e-6, 0.0, 1e-6, 0.0, 2e-6, 0.0, 1e-6, 0.0, 3e-6),
+        )
+        .expect("valid");
+        let half = Vector3::new(0.01, 0.025, 0.055);
+        let (face, _) = Face::lowest(prior.mean(), &half, &Vector3::z());
+        let rest = Rest::new(&prior, face, table());
+        let post = rest.posterior(&prior);
+        let mut rng = StdRng::seed_from_u64(3);
+        let draws = prior.sample(4000, &mut rng);
+        let conditioned: Vec<Isometry3<f64>> = draws
+            .poses()
+            .iter()
+            .map(|d| rest.condition_draw(d, &mut rng))
+            .collect();
+        let z: Vec<Vector2<f64>> = conditioned
+            .iter()
+            .map(|p| Vector2::new(p.translation.x, p.translation.z))
+            .collect();
+        let (mean, cov) = mean_cov(&z);
+        assert!((mean.y - post.mean().translation.z).abs() < 1e-5);
+        let ratio = |a: f64, b: f64| (a.sqrt() / b.sqrt() - 1.0).abs();
+        assert!(ratio(cov[(1, 1)], post.cov_trans()[(2, 2)]) < 0.05, "{cov}");
+        assert!(ratio(cov[(0, 0)], post.cov_trans()[(0, 0)]) < 0.05, "{cov}");
+        let tilts: Vec<Vector2<f64>> = conditioned
+            .iter()
+            .map(|p| {
+                let d = p.rotation * -Vector3::z();
+                Vector2::new(d.x, d.y)
+            })
+            .collect();
+        let (_, tilt_cov) = mean_cov(&tilts);
+        assert!(ratio(tilt_cov[(0, 0)], 25e-8) < 0.05, "{tilt_cov}");
+        assert!(ratio(tilt_cov[(1, 1)], 25e-8) < 0.05, "{tilt_cov}");
+    }
+}
