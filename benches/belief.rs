@@ -69,3 +69,65 @@ fn resample_10000(bencher: Bencher) {
         p
     });
 }
+
+/// Ten parts standing on the table, as located: the table's plane.
+fn standing(i: usize) -> (PoseGaussian, sigmatask::estimate::surface::Plane) {
+    let mean = Isometry3::new(
+        Vector3::new(0.4 + 0.02 * i as f64, -0.1 + 0.02 * i as f64, 0.056),
+        Vector3::new(0.004, -0.003, 0.3 * i as f64),
+    );
+    let located = PoseGaussian::new(
+        mean,
+        Matrix3::from_diagonal(&Vector3::new(2.5e-5, 2.5e-5, 1.6e-5)),
+        Matrix3::from_diagonal(&Vector3::new(2e-6, 2e-6, 2.5e-6)),
+    )
+    .expect("valid");
+    let plane = sigmatask::estimate::surface::Plane {
+        point: Vector3::new(mean.translation.x, mean.translation.y, 0.0),
+        normal: Vector3::z(),
+        sigma_height: 1e-4,
+        sigma_tilt: 3e-4,
+    };
+    (located, plane)
+}
+
+/// The belief store's update after `locate` for ten parts on the table:
+/// the face, the NIS gate and the Kalman update of each.
+#[divan::bench]
+fn table_fusion_ten_parts(bencher: Bencher) {
+    use sigmatask::estimate::surface::{Face, Rest};
+    let parts: Vec<_> = (0..10).map(standing).collect();
+    let half = Vector3::new(0.01, 0.025, 0.055);
+    bencher.bench(|| {
+        parts
+            .iter()
+            .map(|(located, plane)| {
+                let (face, _) = Face::lowest(located.mean(), &half, &plane.normal);
+                Rest::new(located, face, *plane).posterior(located)
+            })
+            .collect::<Vec<_>>()
+    });
+}
+
+/// One part's 5 000 joint draws conditioned on the table (what a grasp and
+/// an insertion do to draws made through a shared camera).
+#[divan::bench]
+fn table_conditioned_draws_5000(bencher: Bencher) {
+    use sigmatask::estimate::surface::{Face, Rest};
+    let (located, plane) = standing(3);
+    let (face, _) = Face::lowest(
+        located.mean(),
+        &Vector3::new(0.01, 0.025, 0.055),
+        &plane.normal,
+    );
+    let rest = Rest::new(&located, face, plane);
+    let draws = located.sample(5000, &mut StdRng::seed_from_u64(1));
+    bencher.bench(|| {
+        let mut rng = StdRng::seed_from_u64(2);
+        draws
+            .poses()
+            .iter()
+            .map(|d| rest.condition_draw(d, &mut rng))
+            .collect::<Vec<_>>()
+    });
+}
