@@ -20,7 +20,10 @@ fn trials() -> u64 {
 }
 
 fn within_limits(task: &str) {
-    let n = trials();
+    within_limits_of(task, trials());
+}
+
+fn within_limits_of(task: &str, n: u64) {
     let traces = runs::traces(task, None, n);
     let mut worst = sigmatask::cell::Extremes::default();
     for trace in &traces {
@@ -38,6 +41,21 @@ fn within_limits(task: &str) {
         worst = worst.max(e);
     }
     println!("{task}: {n} trials, worst {worst:?}");
+}
+
+#[test]
+fn stack_stays_within_the_limits() {
+    // Three parts and two insertions: a quarter of the trials in the debug
+    // suite, which runs the sim several times slower.
+    let n = trials();
+    within_limits_of(
+        "tasks/stack.task",
+        if cfg!(debug_assertions) {
+            n.div_ceil(4)
+        } else {
+            n
+        },
+    );
 }
 
 #[test]
@@ -75,7 +93,8 @@ fn every_task_in_tasks_is_covered() {
             "double_pin.task",
             "double_pin_rotation.task",
             "perception.task",
-            "single_pin.task"
+            "single_pin.task",
+            "stack.task"
         ],
         "a new task needs its limits test here"
     );

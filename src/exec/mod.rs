@@ -57,6 +57,10 @@ pub struct ExecConfig {
     /// stops, and the run ends with [`RunOutcome::Cancelled`] and its
     /// partial trace. Every motion receives it.
     pub cancel: CancelToken,
+    /// For comparison only: take every pair of parts as independent
+    /// (no shared camera error between them), as the executor once did.
+    /// Default false.
+    pub independent: bool,
 }
 
 impl Default for ExecConfig {
@@ -67,6 +71,7 @@ impl Default for ExecConfig {
             retreat_m: 0.05,
             free_speed_m_s: 0.1,
             cancel: CancelToken::new(),
+            independent: false,
         }
     }
 }

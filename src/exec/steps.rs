@@ -3,7 +3,10 @@
 //! writes the beliefs it produces, and returns the step's outcome; a cell
 //! fault ends the step at once.
 
-use super::store::{CameraLink, Frame, PartBelief, Representation, Seat, StepLog, through_camera};
+use super::store::{
+    CameraLink, Frame, PartBelief, Representation, Seat, StepLog, jointly_with_camera,
+    through_camera,
+};
 use super::trace::StepOutcome;
 use super::{Context, ExecError, Step, Stop};
 use crate::belief::{Particles, PoseGaussian};
@@ -392,23 +395,13 @@ fn seated(
         }
         Representation::Particles(particles) => {
             let n = particles.len();
-            let shared = match (link, &target.link) {
-                (
-                    Some(CameraLink::Drawn {
-                        camera,
-                        base_from_camera,
-                    }),
-                    Some(CameraLink::Located {
-                        camera: located_by,
-                        camera_from_part,
-                        rest,
-                    }),
-                ) if camera == located_by && base_from_camera.len() == n => Some(through_camera(
+            let shared = match link {
+                Some(CameraLink::Drawn {
+                    camera,
                     base_from_camera,
-                    camera_from_part,
-                    rest.as_deref(),
-                    &mut ctx.rng,
-                )),
+                }) if base_from_camera.len() == n && !ctx.config.independent => {
+                    jointly_with_camera(&target, camera, base_from_camera, &mut ctx.rng)
+                }
                 _ => None,
             };
             let targets = match shared {

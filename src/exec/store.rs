@@ -228,6 +228,99 @@ pub struct Seat {
     pub face: crate::estimate::surface::Face,
 }
 
+/// Particles drawn through a camera (`own[k]` the camera pose particle `k`
+/// was drawn with), drawn again under other draws of that camera: the
+/// particles' dependence on the camera's error, linear in the tangent
+/// space (`ξ_T = ξ̄_T + A (ξ_C − ξ̄_C) + ε`, `A` by least squares over the
+/// particles), is kept and the residuals `ε` are resampled. A step that
+/// moved the part by other means (a squeeze resets the part across the
+/// jaws, whatever the camera said) leaves a partial dependence, which `A`
+/// measures; re-anchoring the whole pose would count the camera twice on
+/// those axes.
+fn reanchored(
+    p: &Particles,
+    own: &[Isometry3<f64>],
+    base_from_camera: &[Isometry3<f64>],
+    rng: &mut StdRng,
+) -> Vec<Isometry3<f64>> {
+    use crate::belief::{left_perturbation, left_perturbed};
+    use nalgebra::{Matrix6, Vector6};
+    let (part_ref, camera_ref) = (p.poses()[0], own[0]);
+    let tangent = |from: &Isometry3<f64>, to: &Isometry3<f64>| {
+        let (r, t) = left_perturbation(from, to);
+        Vector6::new(r.x, r.y, r.z, t.x, t.y, t.z)
+    };
+    let w = p.weights().normalized();
+    let xs: Vec<Vector6<f64>> = p.poses().iter().map(|x| tangent(&part_ref, x)).collect();
+    let cs: Vec<Vector6<f64>> = own.iter().map(|c| tangent(&camera_ref, c)).collect();
+    let mean = |v: &[Vector6<f64>]| v.iter().zip(&w).map(|(x, w)| x * *w).sum::<Vector6<f64>>();
+    let (x_bar, c_bar) = (mean(&xs), mean(&cs));
+    let (mut cxc, mut ccc) = (Matrix6::zeros(), Matrix6::zeros());
+    for ((x, c), w) in xs.iter().zip(&cs).zip(&w) {
+        cxc += (x - x_bar) * (c - c_bar).transpose() * *w;
+        ccc += (c - c_bar) * (c - c_bar).transpose() * *w;
+    }
+    // A camera axis that does not vary (an exactly known axis) regresses on
+    // nothing: a pseudo-inverse.
+    let a = cxc
+        * ccc
+            .pseudo_inverse(1e-18)
+            .unwrap_or_else(|_| Matrix6::zeros());
+    let picks = p.weights().systematic_indices(base_from_camera.len(), rng);
+    base_from_camera
+        .iter()
+        .zip(picks)
+        .map(|(camera, k)| {
+            let residual = xs[k] - x_bar - a * (cs[k] - c_bar);
+            let xi = x_bar + a * (tangent(&camera_ref, camera) - c_bar) + residual;
+            left_perturbed(
+                &part_ref,
+                &nalgebra::Vector3::new(xi[0], xi[1], xi[2]),
+                &nalgebra::Vector3::new(xi[3], xi[4], xi[5]),
+            )
+        })
+        .collect()
+}
+
+/// Draws of `target` made jointly with draws of the camera's pose (one per
+/// draw, `base_from_camera`), when `target` shares that camera's error:
+/// a located Gaussian is drawn through each camera draw
+/// ([`through_camera`]); particles drawn through the camera are re-anchored
+/// on them ([`reanchored`]). `None` when the target shares nothing with the
+/// camera.
+pub fn jointly_with_camera(
+    target: &PartBelief,
+    camera: &str,
+    base_from_camera: &[Isometry3<f64>],
+    rng: &mut StdRng,
+) -> Option<Vec<Isometry3<f64>>> {
+    match (&target.representation, &target.link) {
+        (
+            Representation::Gaussian(_),
+            Some(CameraLink::Located {
+                camera: located_by,
+                camera_from_part,
+                rest,
+            }),
+        ) if located_by == camera => Some(through_camera(
+            base_from_camera,
+            camera_from_part,
+            rest.as_deref(),
+            rng,
+        )),
+        (
+            Representation::Particles(p),
+            Some(CameraLink::Drawn {
+                camera: drawn_by,
+                base_from_camera: own,
+            }),
+        ) if drawn_by == camera && own.len() == p.len() => {
+            Some(reanchored(p, own, base_from_camera, rng))
+        }
+        _ => None,
+    }
+}
+
 /// Every part's belief, by part name.
 #[derive(Debug, Clone, Default)]
 pub struct BeliefStore {

@@ -9,6 +9,16 @@ use std::path::Path;
 /// The traces of `task` (relative to the crate) over seeds `0..n`, in the
 /// task's own cell or in `cell` (relative to the crate).
 pub fn traces(task: &str, cell: Option<&str>, n: u64) -> Vec<Trace> {
+    traces_configured(task, cell, n, |_| {})
+}
+
+/// [`traces`], each run's configuration changed by `configure`.
+pub fn traces_configured(
+    task: &str,
+    cell: Option<&str>,
+    n: u64,
+    configure: impl Fn(&mut ExecConfig) + Sync,
+) -> Vec<Trace> {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let path = root.join(task);
     let source = std::fs::read_to_string(&path).expect("task");
@@ -19,10 +29,11 @@ pub fn traces(task: &str, cell: Option<&str>, n: u64) -> Vec<Trace> {
         .into_par_iter()
         .map(|seed| {
             let mut cell = sigmatask::cell::open(&compiled.cell, seed).expect("opens");
-            let config = ExecConfig {
+            let mut config = ExecConfig {
                 seed,
                 ..Default::default()
             };
+            configure(&mut config);
             sigmatask::exec::run(&task, &compiled.cell, &mut cell, &config).expect("runs")
         })
         .collect()

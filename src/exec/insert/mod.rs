@@ -148,9 +148,10 @@ fn setup(
         .store
         .gaussian(&moving.name, &fit, Some(&mut out.log))
         .ok_or_else(|| no_belief(&moving.name))?;
+    // The target's particles too stay as they are, to be drawn jointly.
     let (_, base_from_target) = ctx
         .store
-        .as_gaussian(&target.name, &fit, &mut out.log)
+        .gaussian(&target.name, &fit, Some(&mut out.log))
         .ok_or_else(|| no_belief(&target.name))?;
     Ok(Setup {
         moving,

@@ -5,7 +5,7 @@
 
 use super::{APPROACH_GAP, APPROACH_SPEED, OFFSET_SAMPLES, Setup};
 use crate::check::{Insert, Spiral};
-use crate::exec::store::{CameraLink, through_camera};
+use crate::exec::store::jointly_with_camera;
 use crate::exec::{Context, ExecError, Step};
 use crate::plan::insert::{
     ContactPose, FaceCarry, OffsetDraws, PairPoints, RotationPlan, SearchRegion, SecondPair,
@@ -155,28 +155,26 @@ fn relative_draws(
         }
     };
     let tools: Vec<Isometry3<f64>> = errors.iter().map(|e| e.apply(contact_tool)).collect();
-    let target_link = ctx.store.get(&s.target.name).and_then(|b| b.link.clone());
     let (moving_name, target_name) = (&s.moving.name, &s.target.name);
-    let targets: Vec<Isometry3<f64>> = match (&cameras, target_link) {
-        (
-            Some(held_camera),
-            Some(CameraLink::Located {
-                camera,
-                camera_from_part,
-                rest,
-            }),
-        ) if held_camera.camera == camera => {
+    let target = ctx.store.get(target_name).cloned();
+    let joint = match (&cameras, &target) {
+        (Some(held_camera), Some(target)) if !ctx.config.independent => jointly_with_camera(
+            target,
+            &held_camera.camera,
+            &held_camera.base_from_camera,
+            &mut ctx.rng,
+        )
+        .map(|draws| (held_camera.camera.clone(), draws)),
+        _ => None,
+    };
+    let targets: Vec<Isometry3<f64>> = match joint {
+        Some((camera, draws)) => {
             out.log.approximations.push(format!(
                 "{moving_name} and {target_name}: drawn jointly through `{camera}`, whose pose error they share"
             ));
-            through_camera(
-                &held_camera.base_from_camera,
-                &camera_from_part,
-                rest.as_deref(),
-                &mut ctx.rng,
-            )
+            draws
         }
-        _ => {
+        None => {
             out.log.approximations.push(format!(
                 "{moving_name} and {target_name}: their beliefs are taken as independent"
             ));
