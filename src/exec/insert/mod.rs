@@ -230,6 +230,12 @@ pub(super) fn insert(
     if !searched.found {
         let covered_mass = covered_mass(&plan, &searched);
         record.covered_mass = Some(covered_mass);
+        out.log.approximations.push(format!(
+            "{} on {}: the searched region held {:.0} % of the offset belief and not the hole; that evidence is not used, the beliefs are left as they were",
+            s.moving.name,
+            s.target.name,
+            covered_mass * 100.0
+        ));
         return Ok(StepOutcome::HoleNotFound { covered_mass });
     }
     if let Some(q) = searched.passes.last().and_then(|(_, _, p)| p.last()) {
