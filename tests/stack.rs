@@ -5,8 +5,11 @@
 //! independent (`ExecConfig::independent`).
 //!
 //! The test asserts the joint region and predicted time at least 1.5×
-//! smaller; the success rate (19 of 20 seeds in release, the target is
-//! all) and the offset's NEES are printed.
+//! smaller; the success rate (19 of 20 seeds in release, 89 of 100 in the
+//! long run; the target is all of them) and the offset's NEES are
+//! printed. The failures are searches that pass over a hole inside the
+//! region and do not catch it: the middle part is free on the base's pin,
+//! and the press drags it along within that clearance.
 //!
 //! Seeds: 4 in the debug default suite, 20 in release;
 //! `SIGMATASK_STACK_SEEDS=100 cargo test --release --test stack --
