@@ -65,6 +65,8 @@ const OFFSET_SAMPLES: usize = 2000;
 /// The held feature starts this far above the target feature, plus 3σ of
 /// the height offset (m).
 const APPROACH_GAP: f64 = 0.005;
+/// The least lift before a turn of a rotation search (m).
+const TURN_LIFT: f64 = 0.012;
 /// How far above everything the held part travels (m).
 const TRAVEL_CLEARANCE: f64 = 0.02;
 /// Guarded approach: speed (m/s) and the force that means contact (N).

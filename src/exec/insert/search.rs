@@ -4,7 +4,7 @@
 use super::plan::Plan;
 use super::{
     APPROACH_SPEED, CATCH_FRACTION, CONTACT_FORCE, DEPTH_DROP, LIFT_OFF, MAX_CATCHES, Setup,
-    TRAVEL_CLEARANCE,
+    TRAVEL_CLEARANCE, TURN_LIFT,
 };
 use crate::cell::{
     CompliantPath, FeatureShape, GuardedMove, GuardedOutcome, PathOutcome, StopCondition,
@@ -77,13 +77,27 @@ fn search_passes(
         }
         let same_turn = index > 0 && plan.list[index - 1].0 == j;
         if index > 0 && !same_turn {
-            // Up off the pins, turned, and down again.
+            // Up off the pins, turned, and down again. The lift is at least
+            // the approach's own gap at a camera's height σ: a belief that
+            // knows the height from the table leaves a gap of 5 mm, and a
+            // turn over that little swung a pin into the target (41 N, seed
+            // 108 of `tasks/double_pin_rotation.task`).
             let here = ctx.cell(|c, _| c.tool_pose())?;
+            let lift = plan.gap.max(TURN_LIFT);
             let lifted = Isometry3::from_parts(
-                Translation3::from(here.translation.vector + plan.axis * plan.gap),
+                Translation3::from(here.translation.vector + plan.axis * lift),
                 here.rotation,
             );
-            for (pose, v) in [(lifted, APPROACH_SPEED), (turned, plan.free)] {
+            // Turned up there, then straight down to the approach's start.
+            let turned_high = Isometry3::from_parts(
+                Translation3::from(turned.translation.vector + plan.axis * (lift - plan.gap)),
+                turned.rotation,
+            );
+            for (pose, v) in [
+                (lifted, APPROACH_SPEED),
+                (turned_high, plan.free),
+                (turned, APPROACH_SPEED),
+            ] {
                 ctx.cell(|c, k| c.move_to(&pose, v, k))?;
             }
         }
