@@ -8,7 +8,8 @@ and prints, per step and part, the mean NEES of the truth under the belief
 with its degrees of freedom and the share inside the 95 % region; for each
 insertion the offset belief's NEES (2 dof), the second pin's misalignment
 across the line of the pins (1 dof, the turn ψ as an offset), the search
-time, the predicted time and the lower bound. Standard library only; the
+time, the predicted time and the lower bound; for each relative belief an
+expectation asks about (`expect A relative to B`), its NEES (6 dof). Standard library only; the
 binary defaults to target/release/sigmatask (`cargo build --release`).
 """
 
@@ -67,6 +68,10 @@ def main():
             for part, record in step["parts"].items():
                 if record.get("nees") is not None:
                     nees.setdefault((key, part, record["nees_dof"]), []).append(record["nees"])
+            for record in step.get("relative", []):
+                if record.get("nees") is not None:
+                    name = f"{record['part']} in {record['relative_to']}"
+                    nees.setdefault((key, name, record["nees_dof"]), []).append(record["nees"])
             d = step["details"]
             if d.get("kind") != "insert":
                 continue

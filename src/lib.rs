@@ -188,6 +188,7 @@ pub fn cell_facts(cell: &cell::CellDescription) -> check::CellFacts {
         name: cell.name.clone(),
         cameras: cell.cameras.iter().map(|c| c.name.clone()).collect(),
         gripper_max_opening: cell.gripper.max_opening_m,
+        has_table: cell.table.is_some(),
     }
 }
 

@@ -54,6 +54,8 @@ pub enum StepDetails {
     Insert(Box<InsertRecord>),
     /// `release PART`.
     Release(ReleaseRecord),
+    /// `place PART on table` / `place PART onto OTHER`.
+    Place(PlaceRecord),
 }
 
 impl StepDetails {
@@ -511,6 +513,37 @@ pub struct ReleaseRecord {
     pub tool: Option<PoseRecord>,
     /// How far the tool retreated (m).
     pub retreat_m: f64,
+}
+
+/// What `place` did: where it expected the surface, where it met it, and
+/// the regrasp.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct PlaceRecord {
+    /// `table`, or the part it was placed onto.
+    pub surface: String,
+    /// The held part's face set down on it (`-z`, `+x`, …).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub face: Option<String>,
+    /// Where the guarded descent started (tool pose, base).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub approach: Option<PoseRecord>,
+    /// How far the belief expected the descent to go before contact (m).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub expected_travel_m: Option<f64>,
+    /// σ of that distance: the held part's height in the hand, the arm's
+    /// repeatability and the surface's height (m).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sigma_travel_m: Option<f64>,
+    /// How far it went (m).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub travelled_m: Option<f64>,
+    /// The force the descent stopped at (N).
+    pub press_n: f64,
+    /// The tool pose at contact, where the part was let go and grasped again.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub contact: Option<PoseRecord>,
+    /// The regrasp where the part stands.
+    pub regrasp: GraspRecord,
 }
 
 /// Why a planner refused a step before anything moved.

@@ -59,6 +59,11 @@ fn stack_stays_within_the_limits() {
 }
 
 #[test]
+fn place_stays_within_the_limits() {
+    within_limits("tasks/place.task");
+}
+
+#[test]
 fn single_pin_stays_within_the_limits() {
     within_limits("tasks/single_pin.task");
 }
@@ -93,6 +98,7 @@ fn every_task_in_tasks_is_covered() {
             "double_pin.task",
             "double_pin_rotation.task",
             "perception.task",
+            "place.task",
             "single_pin.task",
             "stack.task"
         ],

@@ -63,6 +63,10 @@ mod list {
         volume_needs_shrink => "`sigma(volume)`: volume is only measured as a shrink.",
         no_belief_after_step => "An expectation about a part that has no belief after the step.",
         no_belief_before_step => "A `shrink` over a step before which the part had no belief.",
+        no_table => "`place … on table` in a cell that states no `[table]`.",
+        place_onto_itself => "`place` of a part onto itself.",
+        place_on_pin => "`place` onto a part with a pin standing out of its top face.",
+        relative_to_itself => "An expectation of a part relative to itself.",
     }
 }
 

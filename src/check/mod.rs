@@ -45,6 +45,8 @@ pub mod defaults {
     pub const INSERT_TIMEOUT: f64 = 120.0;
     /// `insert pins=N … rotate-bound=` (σ) when N > 1 and none is given.
     pub const ROTATE_BOUND_SIGMA: f64 = 3.0;
+    /// `place … press=`: the contact force that stops the descent (N).
+    pub const PLACE_PRESS: f64 = 5.0;
 }
 
 /// The result of checking: the typed task when there is no error, and every
@@ -62,7 +64,7 @@ pub struct Checked {
 /// ```
 /// use sigmatask::check::{check, CellFacts};
 /// let source = "task t\npart a = box(20 mm, 50 mm, 110 mm)\nlocate a via camera\ngrasp a planar\n";
-/// let facts = CellFacts { name: "a test cell".into(), cameras: vec!["camera".into()], gripper_max_opening: 0.085 };
+/// let facts = CellFacts { name: "a test cell".into(), cameras: vec!["camera".into()], gripper_max_opening: 0.085, has_table: true };
 /// let parsed = sigmatask::syntax::parse(source);
 /// let checked = check(&parsed.file, source, &facts);
 /// let task = checked.task.expect("no errors");

@@ -208,6 +208,34 @@ pub enum StepKind {
         /// The part.
         part: PartId,
     },
+    /// `place PART on table` or `place PART onto OTHER [press=F]`: set the
+    /// held part down on a known surface, let go, and grasp it again where
+    /// it stands, with the grasp that took it.
+    Place {
+        /// The held part.
+        part: PartId,
+        /// What it is set down on.
+        surface: PlaceSurface,
+        /// The force the contact is detected at (N).
+        press: f64,
+        /// The grasp filter's particles for the regrasp.
+        particles: usize,
+        /// The regrasp's grip force (N).
+        force: f64,
+        /// The regrasp's finger-width σ (m).
+        sigma_width: f64,
+    },
+}
+
+/// What `place` sets a part down on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(tag = "kind", content = "part", rename_all = "snake_case")]
+pub enum PlaceSurface {
+    /// The cell's table.
+    Table,
+    /// The top face of another part (its face whose normal is nearest the
+    /// base's +z).
+    Onto(PartId),
 }
 
 impl StepKind {
@@ -220,6 +248,7 @@ impl StepKind {
             StepKind::Touch { .. } => "touch",
             StepKind::Insert(_) => "insert",
             StepKind::Release { .. } => "release",
+            StepKind::Place { .. } => "place",
         }
     }
 }
@@ -331,6 +360,9 @@ pub enum ExpectationKind {
     Belief {
         /// The part.
         part: PartId,
+        /// `relative to OTHER`: measured on the part's pose in `OTHER`'s
+        /// frame, on `OTHER`'s axes.
+        relative_to: Option<PartId>,
         /// The step.
         step: StepId,
         /// What is measured.
@@ -369,4 +401,7 @@ pub struct CellFacts {
     pub cameras: Vec<String>,
     /// The widest opening of the gripper (m).
     pub gripper_max_opening: f64,
+    /// Whether the cell states its table (`[table]`), which `place … on
+    /// table` needs.
+    pub has_table: bool,
 }

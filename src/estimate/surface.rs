@@ -151,6 +151,27 @@ impl Rest {
         rest
     }
 
+    /// A part set down on `plane` (let go on it): its height and its two
+    /// tilts become the plane's, whatever the prior said of them, and the
+    /// rest of the pose follows them as far as the prior correlates it.
+    /// [`Rest::new`] fuses the plane with the prior, right for a part the
+    /// camera saw standing there; a part that was held and is now put down
+    /// brings no independent knowledge of the plane's error (it would count
+    /// the same table twice). The prior's variance along the measured
+    /// directions is taken as unknown (0.1 m, 0.1 rad: the gains differ
+    /// from one by 10⁻⁶ for a plane known to 0.1 mm).
+    pub fn set_down(prior: &PoseGaussian, face: Face, plane: Plane) -> Rest {
+        const UNKNOWN_HEIGHT: f64 = 0.1;
+        const UNKNOWN_TILT: f64 = 0.1;
+        let n = plane.normal;
+        let (u, v) = basis(&n);
+        let trans = prior.cov_trans() + n * n.transpose() * UNKNOWN_HEIGHT.powi(2);
+        let rot = prior.cov_rot() + (u * u.transpose() + v * v.transpose()) * UNKNOWN_TILT.powi(2);
+        let unknown =
+            PoseGaussian::new(*prior.mean(), rot, trans).unwrap_or_else(|_| prior.clone());
+        Rest::new(&unknown, face, plane)
+    }
+
     /// Whether the part rests on the plane (the NIS within the gate).
     pub fn rests(&self) -> bool {
         self.nis.is_finite() && self.nis <= GATE_NIS
@@ -339,6 +360,50 @@ mod tests {
     /// Monte Carlo: draws of a joint prior conditioned one by one have the
     /// Gaussian posterior's moments (tolerance: 5 % on σ with 4000 draws,
     /// three times the sampling error).
+    #[test]
+    fn a_part_set_down_takes_the_planes_height_and_tilts_not_a_fusion() {
+        // A held part known to 0.1 mm in height and 0.05° in tilt set down
+        // on a table known as well: its height's σ is the table's (0.1 mm),
+        // not the fusion's 0.07 mm; its in-plane position is untouched.
+        let mut rng = StdRng::seed_from_u64(11);
+        let prior = PoseGaussian::new(
+            Isometry3::new(Vector3::new(0.5, 0.0, 0.0552), Vector3::new(0.0, 0.0, 0.3)),
+            Matrix3::from_diagonal(&Vector3::new(1e-6, 1e-6, 1e-4)),
+            Matrix3::from_diagonal(&Vector3::new(1e-6, 4e-6, 1e-8)),
+        )
+        .expect("valid");
+        let plane = Plane {
+            point: Vector3::new(0.5, 0.0, 0.0),
+            normal: Vector3::z(),
+            sigma_height: 1e-4,
+            sigma_tilt: 3e-4,
+        };
+        let half = Vector3::new(0.01, 0.025, 0.055);
+        let (face, _) = Face::lowest(prior.mean(), &half, &plane.normal);
+        let rest = Rest::set_down(&prior, face, plane);
+        let n = 20_000;
+        let draws: Vec<Isometry3<f64>> = prior
+            .sample(n, &mut rng)
+            .poses()
+            .iter()
+            .map(|p| rest.condition_draw(p, &mut rng))
+            .collect();
+        let stats = |f: &dyn Fn(&Isometry3<f64>) -> f64| {
+            let v: Vec<f64> = draws.iter().map(f).collect();
+            let m = v.iter().sum::<f64>() / n as f64;
+            let s = (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt();
+            (m, s)
+        };
+        let (z, sz) = stats(&|p| p.translation.z);
+        assert!((z - 0.055).abs() < 5e-6, "the height is the plane's: {z}");
+        // 20 000 draws: σ within 2 %.
+        assert!((sz / 1e-4 - 1.0).abs() < 0.02, "σ(z) {sz}");
+        let (_, sy) = stats(&|p| p.translation.y);
+        assert!((sy / 2e-3 - 1.0).abs() < 0.02, "σ(y) {sy}");
+        let (_, tilt) = stats(&|p| (p.rotation * Vector3::z()).x);
+        assert!((tilt / 3e-4 - 1.0).abs() < 0.03, "σ(tilt) {tilt}");
+    }
+
     #[test]
     fn conditioned_draws_have_the_posterior_moments() {
         let prior = PoseGaussian::new(

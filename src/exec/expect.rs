@@ -41,6 +41,7 @@ fn evaluate_one(task: &Task, expectation: &Expectation, steps: &[StepRecord]) ->
         },
         ExpectationKind::Belief {
             part,
+            relative_to,
             step,
             measure,
             comparison,
@@ -50,39 +51,64 @@ fn evaluate_one(task: &Task, expectation: &Expectation, steps: &[StepRecord]) ->
             let Some(after_step) = ran(*step) else {
                 return record(false, None, Some("the step did not run".to_string()));
             };
-            let Some(after) = after_step.parts.get(name) else {
+            // What is measured, after a step: the part's own belief on its
+            // axes, or its pose relative to the reference on the
+            // reference's axes.
+            let (what, sigmas_after, sigmas_before) = match relative_to {
+                None => {
+                    let of =
+                        |s: &StepRecord| s.parts.get(name).map(|r| (r.sigma_part_frame, r.volume));
+                    (name.clone(), of(after_step), before(steps, *step, of))
+                }
+                Some(reference) => {
+                    let reference = &task.parts[*reference].name;
+                    let of = |s: &StepRecord| {
+                        s.relative
+                            .iter()
+                            .find(|r| &r.part == name && &r.relative_to == reference)
+                            .map(|r| (r.sigma, r.volume))
+                    };
+                    (
+                        format!("{name} relative to {reference}"),
+                        of(after_step),
+                        before(steps, *step, of),
+                    )
+                }
+            };
+            let Some((after, after_volume)) = sigmas_after else {
                 return record(
                     false,
                     None,
-                    Some(format!("no belief about {name} after the step")),
+                    Some(format!("no belief about {what} after the step")),
                 );
             };
-            // The belief before the step: after the previous step that ran.
-            let before = steps
-                .iter()
-                .rfind(|s| s.index < *step)
-                .and_then(|s| s.parts.get(name));
             let measured = match measure {
-                Measure::Sigma(axis) => Some(after.sigma_part_frame.get(axis_index(*axis))),
-                Measure::Shrink(axis) => before.and_then(|b| {
-                    let (sa, sb) = (
-                        after.sigma_part_frame.get(axis_index(*axis)),
-                        b.sigma_part_frame.get(axis_index(*axis)),
-                    );
+                Measure::Sigma(axis) => Some(after.get(axis_index(*axis))),
+                Measure::Shrink(axis) => sigmas_before.and_then(|(b, _)| {
+                    let (sa, sb) = (after.get(axis_index(*axis)), b.get(axis_index(*axis)));
                     (sb > 0.0).then(|| 1.0 - sa / sb)
                 }),
-                Measure::ShrinkVolume => before
-                    .filter(|b| b.volume > 0.0)
-                    .map(|b| 1.0 - after.volume / b.volume),
+                Measure::ShrinkVolume => sigmas_before
+                    .filter(|(_, v)| *v > 0.0)
+                    .map(|(_, v)| 1.0 - after_volume / v),
             };
             match measured {
                 Some(value) => record(comparison.holds(value, *bound), Some(value), None),
                 None => record(
                     false,
                     None,
-                    Some(format!("no belief about {name} before the step")),
+                    Some(format!("no belief about {what} before the step")),
                 ),
             }
         }
     }
+}
+
+/// The measure after the last step that ran before `step`.
+fn before<T>(
+    steps: &[StepRecord],
+    step: usize,
+    of: impl Fn(&StepRecord) -> Option<T>,
+) -> Option<T> {
+    steps.iter().rfind(|s| s.index < step).and_then(of)
 }

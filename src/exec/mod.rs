@@ -19,6 +19,8 @@
 
 mod expect;
 mod insert;
+mod place;
+mod relative;
 mod steps;
 pub mod store;
 mod touch;
@@ -28,7 +30,8 @@ pub use store::{
     BeliefStore, CameraLink, Draws, Frame, PartBelief, Representation, RobotError, StepLog,
 };
 pub use trace::{
-    ExpectationRecord, PartRecord, Refusal, RunOutcome, StepOutcome, StepRecord, Trace,
+    ExpectationRecord, PartRecord, Refusal, RelativeRecord, RunOutcome, StepOutcome, StepRecord,
+    Trace,
 };
 
 use crate::belief::{CorrelatedPose, FitConfig, PoseGaussian};
@@ -134,7 +137,8 @@ pub fn unavailable_reason(kind: &StepKind) -> Option<&'static str> {
         | StepKind::Release { .. }
         | StepKind::Grasp { .. }
         | StepKind::Calibrate { .. }
-        | StepKind::Touch { .. } => None,
+        | StepKind::Touch { .. }
+        | StepKind::Place { .. } => None,
         StepKind::Insert(insert) if insert.pairs.len() > MAX_PINS => {
             Some("insertion of more than two pins at once")
         }
@@ -359,6 +363,7 @@ pub fn execute(
         cell_wall: 0.0,
         calibrated: Default::default(),
     };
+    let relative_pairs = relative::pairs(task);
     let parts = ctx.geometry.clone();
     let prepared = ctx.cell(|c, _| c.prepare(&parts));
     if let Err(stop) = prepared {
@@ -377,6 +382,7 @@ pub fn execute(
             approximations: Vec::new(),
             subjects: Vec::new(),
             parts: Default::default(),
+            relative: Vec::new(),
             details: StepDetails::Prepare,
         });
     }
@@ -423,6 +429,41 @@ pub fn execute(
                     steps::calibrate(ctx, camera, *pairs, out)
                 })?
             }
+            StepKind::Place {
+                part,
+                surface,
+                press,
+                particles,
+                force,
+                sigma_width,
+            } => finish(&mut ctx, StepDetails::Place, |ctx, out| {
+                place::place(
+                    ctx,
+                    *part,
+                    *surface,
+                    *press,
+                    steps::Squeeze {
+                        particles: *particles,
+                        force: *force,
+                        sigma_width: *sigma_width,
+                    },
+                    out,
+                )
+            })?,
+        };
+        // The relative beliefs asked about; a fault reading the tool's
+        // pose for them ends the run as any fault does.
+        let (relative, done) = match relative::records(&mut ctx, &relative_pairs, index) {
+            Ok(records) => (records, done),
+            Err(stop) => {
+                let outcome = stop_outcome(stop)?;
+                let done = if done.outcome.is_ok() {
+                    Done { outcome, ..done }
+                } else {
+                    done
+                };
+                (Vec::new(), done)
+            }
         };
         let truth = ctx.truth();
         let parts = ctx
@@ -447,6 +488,7 @@ pub fn execute(
             approximations: done.log.approximations,
             subjects: done.subjects,
             parts,
+            relative,
             details: done.details,
         });
     }

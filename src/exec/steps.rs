@@ -356,7 +356,7 @@ const SEAT_SIGMA_TILT: f64 = 2e-4;
 /// the particle was drawn with when both share it (so the released part
 /// keeps the target's height and tilts, with their correlation); a
 /// Gaussian on the target's mean face, the target's σ added to the face's.
-fn seated(
+pub(super) fn seated(
     ctx: &mut Context<'_>,
     name: &str,
     seat: &Seat,
@@ -390,7 +390,7 @@ fn seated(
                 seat.target
             ));
             Ok(Representation::Gaussian(
-                Rest::new(&g, seat.face, plane).posterior(&g),
+                Rest::set_down(&g, seat.face, plane).posterior(&g),
             ))
         }
         Representation::Particles(particles) => {
@@ -434,7 +434,7 @@ fn seated(
                         sigma_height: SEAT_SIGMA_HEIGHT,
                         sigma_tilt: SEAT_SIGMA_TILT,
                     };
-                    Rest::new(&prior, seat.face, plane).condition_draw(pose, &mut ctx.rng)
+                    Rest::set_down(&prior, seat.face, plane).condition_draw(pose, &mut ctx.rng)
                 })
                 .collect();
             Ok(Representation::Particles(
@@ -524,7 +524,6 @@ pub(super) fn grasp(
     let located = in_base(ctx, &name, "grasp", &mut out.log)?;
     // Picked up, it no longer sits on anything.
     ctx.store.seat(&name, None);
-    let fit = ctx.config.fit.clone();
     let gripper = &ctx.description.gripper;
     let pad_width = gripper.pad_width_m;
     let tool = crate::plan::grasp::grasp_pose(located.mean(), &geometry.size, pad_width);
@@ -540,14 +539,58 @@ pub(super) fn grasp(
     ctx.cell(|c, _| c.open_gripper(opening))?;
     ctx.cell(|c, k| c.move_to(&above, free, k))?;
     ctx.cell(|c, k| c.move_to(&tool, APPROACH_SPEED.min(free), k))?;
+    squeeze(
+        ctx,
+        &geometry,
+        &tool,
+        Squeeze {
+            particles,
+            force,
+            sigma_width,
+        },
+        &mut out.record,
+        &mut out.log,
+    )
+}
+
+/// How a grasp closes and filters.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Squeeze {
+    /// Particles of the grasp filter.
+    pub particles: usize,
+    /// Grip force (N).
+    pub force: f64,
+    /// σ of the finger-width reading (m).
+    pub sigma_width: f64,
+}
+
+/// Closes the jaws at `tool` (the open jaws already around the part) and
+/// moves the part's base-frame belief through the squeeze into the
+/// gripper frame, weighted by the measured width.
+pub(super) fn squeeze(
+    ctx: &mut Context<'_>,
+    geometry: &PartGeometry,
+    tool: &Isometry3<f64>,
+    Squeeze {
+        particles,
+        force,
+        sigma_width,
+    }: Squeeze,
+    record: &mut GraspRecord,
+    log: &mut StepLog,
+) -> Result<StepOutcome, Stop> {
+    let name = geometry.name.clone();
+    let fit = ctx.config.fit.clone();
+    let gripper = &ctx.description.gripper;
+    let pad_width = gripper.pad_width_m;
     let measured = match ctx.cell(|c, _| c.close_gripper(CLOSING_SPEED, force))? {
         GripOutcome::Holding { width } => width,
         GripOutcome::Empty { width } => {
-            out.record.measured_width_m = Some(width);
+            record.measured_width_m = Some(width);
             return Ok(StepOutcome::GraspMissed { width });
         }
     };
-    out.record.measured_width_m = Some(measured);
+    record.measured_width_m = Some(measured);
     // The prior in the gripper frame: each particle through its own draw of
     // the robot's positioning error, kept with it for the later steps.
     // A located belief is sampled through its camera: each particle with
@@ -567,31 +610,61 @@ pub(super) fn grasp(
             ) => Some((camera.clone(), camera_from_part.clone(), rest.clone())),
             _ => None,
         });
+    let mut kept_errors = None;
     let (in_base, camera_draws) = match located_by {
         Some((camera, camera_from_part, rest)) => {
             let cameras = ctx.camera_full(&camera)?.sample(particles, &mut ctx.rng);
             let poses = through_camera(&cameras, &camera_from_part, rest.as_deref(), &mut ctx.rng);
-            out.log.conversions.push(format!(
+            log.conversions.push(format!(
                 "{name}: Gaussian -> {particles} particles, drawn through `{camera}` (its pose error kept per particle)"
             ));
             (Particles::uniform(poses), Some((camera, cameras)))
         }
         None => {
-            let Some((_, in_base)) =
-                ctx.store
-                    .as_particles(&name, particles, &mut ctx.rng, &mut out.log)
+            // Particles drawn through a camera (a released or placed part)
+            // keep their camera draws.
+            let drawn = ctx
+                .store
+                .get(&name)
+                .and_then(|b| match (&b.representation, &b.link) {
+                    (
+                        Representation::Particles(p),
+                        Some(CameraLink::Drawn {
+                            camera,
+                            base_from_camera,
+                        }),
+                    ) if base_from_camera.len() == p.len() => {
+                        Some((camera.clone(), base_from_camera.clone()))
+                    }
+                    _ => None,
+                });
+            // A part the arm set down keeps the arm's error it was set
+            // down with: the same arm at the same pose.
+            kept_errors = ctx
+                .store
+                .get(&name)
+                .and_then(|b| match (&b.representation, &b.robot) {
+                    (Representation::Particles(p), Some(errors)) if errors.len() == p.len() => {
+                        Some(errors.clone())
+                    }
+                    _ => None,
+                });
+            let Some((_, in_base)) = ctx.store.as_particles(&name, particles, &mut ctx.rng, log)
             else {
                 return Err(ExecError::Internal(format!("{name} lost its belief")).into());
             };
-            (in_base, None)
+            (in_base, drawn)
         }
     };
-    let errors = ctx.robot_errors(in_base.len());
+    let errors = match kept_errors {
+        Some(errors) => errors,
+        None => ctx.robot_errors(in_base.len()),
+    };
     let relative: Vec<Isometry3<f64>> = in_base
         .poses()
         .iter()
         .zip(&errors)
-        .map(|(p, e)| e.apply(&tool).inverse() * p)
+        .map(|(p, e)| e.apply(tool).inverse() * p)
         .collect();
     let prior = Particles::from_log_weights(relative, in_base.weights().log_values().to_vec())
         .map_err(|e| ExecError::Internal(e.to_string()))?;
@@ -605,7 +678,7 @@ pub(super) fn grasp(
     let seed = ctx.rng.random::<u64>();
     match grasp_filter::update(&prior, &model, measured, sigma_width, seed) {
         GraspUpdate::Inconsistent { measured, nearest } => {
-            out.record.nearest_predicted_m = Some(nearest);
+            record.nearest_predicted_m = Some(nearest);
             Ok(StepOutcome::MeasurementInconsistent {
                 detail: format!(
                     "the fingers read {:.2} mm; the nearest width the belief predicts is {:.2} mm",
@@ -617,15 +690,14 @@ pub(super) fn grasp(
         GraspUpdate::Updated(posterior) => {
             let [aligned, jammed, missed] = posterior.outcome_mass;
             if jammed > 0.01 {
-                out.log.approximations.push(format!(
+                log.approximations.push(format!(
                     "{name}: {:.0} % of the belief is a jammed grasp (a corner on a pad)",
                     jammed * 100.0
                 ));
             }
             if let Ok(report) = posterior.particles.fit(&fit) {
-                super::store::note_fit(&name, &report, &mut out.log);
+                super::store::note_fit(&name, &report, log);
             }
-            let record = &mut out.record;
             record.sigma_width_m = Some(sigma_width);
             record.ess = Some(posterior.ess);
             record.resampled = Some(posterior.resampled);

@@ -69,6 +69,8 @@ pub struct PartBelief {
     /// was drawn with at the grasp ([`RobotError`]), one per particle. The
     /// error is one error of the arm, shared by every pose it takes while
     /// it holds the part, so later steps draw the tool with the same error.
+    /// A part `place` set down keeps the error it was set down with, which
+    /// its regrasp at the same pose uses again.
     pub robot: Option<Vec<RobotError>>,
 }
 

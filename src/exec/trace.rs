@@ -250,8 +250,38 @@ pub struct StepRecord {
     pub subjects: Vec<String>,
     /// Every part's belief after the step.
     pub parts: BTreeMap<String, PartRecord>,
+    /// The relative beliefs the task's expectations ask about (`expect A
+    /// relative to B`), after the step.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub relative: Vec<RelativeRecord>,
     /// What the step measured, by its kind.
     pub details: StepDetails,
+}
+
+/// A part's pose in another's frame after a step, drawn jointly from the
+/// belief store.
+#[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
+pub struct RelativeRecord {
+    /// The part.
+    pub part: String,
+    /// The part whose frame it is expressed in.
+    pub relative_to: String,
+    /// The mean pose of `part` in `relative_to`'s frame.
+    pub mean: PoseRecord,
+    /// σ per axis of `relative_to`'s frame (translation, and rotation
+    /// perturbations about its axes).
+    pub sigma: SigmaRecord,
+    /// √det of the 6×6 covariance (m³·rad³).
+    pub volume: f64,
+    /// The true relative pose, when the cell knows it.
+    pub truth: Option<PoseRecord>,
+    /// The NEES of the truth under the relative belief.
+    pub nees: Option<f64>,
+    /// Its degrees of freedom.
+    pub nees_dof: Option<usize>,
+    /// How the two were drawn: `jointly through `camera`` or
+    /// `independently`.
+    pub drawn: String,
 }
 
 /// The result of one expectation.

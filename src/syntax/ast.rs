@@ -122,8 +122,29 @@ pub enum StatementKind {
         /// The part to let go.
         part: Ident,
     },
+    /// `place PART on table [OPTIONS]` or `place PART onto PART [OPTIONS]`
+    Place {
+        /// The held part.
+        part: Ident,
+        /// What it is set down on.
+        surface: Surface,
+        /// Options (`press=`).
+        options: Vec<OptionArg>,
+    },
     /// `expect …`
     Expect(ExpectDecl),
+}
+
+/// What `place` sets a part down on.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Surface {
+    /// `on table`: the cell's table.
+    Table {
+        /// The span of `on table`.
+        span: Span,
+    },
+    /// `onto PART`: another part's top face.
+    Onto(Ident),
 }
 
 /// `part NAME = SHAPE(ARGS) [fixed] { FEATURES }`
@@ -386,10 +407,13 @@ pub struct Predicate {
 /// What an expectation tests.
 #[derive(Debug, Clone, PartialEq)]
 pub enum ExpectKind {
-    /// `expect PART after STEP: PREDICATE`
+    /// `expect PART [relative to PART] after STEP: PREDICATE`
     Belief {
         /// The part whose belief is tested.
         part: Ident,
+        /// `relative to OTHER`: the belief of the part's pose in `OTHER`'s
+        /// frame, tested on `OTHER`'s axes.
+        relative_to: Option<Ident>,
         /// The step after which it is tested.
         step: StepRef,
         /// The test.

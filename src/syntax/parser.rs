@@ -29,6 +29,7 @@ pub(crate) const STATEMENT_WORDS: &[&str] = &[
     "touch",
     "insert",
     "release",
+    "place",
     "expect",
 ];
 
@@ -52,6 +53,7 @@ pub const KEYWORDS: &[&str] = &[
     "insert",
     "onto",
     "release",
+    "place",
     "expect",
     "after",
     "succeeds",
@@ -340,6 +342,11 @@ fn describe(rule: Rule) -> Option<&'static str> {
         Rule::kw_pins => "`pins`",
         Rule::kw_onto => "`onto`",
         Rule::kw_release => "`release`",
+        Rule::kw_place => "`place`",
+        Rule::kw_on | Rule::on_table => "`on table`",
+        Rule::kw_table => "`table`",
+        Rule::kw_relative | Rule::relative_to => "`relative to PART`",
+        Rule::kw_to => "`to`",
         Rule::kw_expect => "`expect`",
         Rule::kw_after => "`after`",
         Rule::kw_succeeds => "`succeeds`",
@@ -436,7 +443,10 @@ fn statement_form(verb: &str) -> Option<&'static str> {
             "insert pin PART.FEATURE onto PART.FEATURE [OPTIONS]` or `insert pins=N PART onto PART [OPTIONS]"
         }
         "release" => "release PART",
-        "expect" => "expect PART after STEP: PREDICATE` or `expect STEP succeeds",
+        "place" => "place PART on table [press=F]` or `place PART onto PART [press=F]",
+        "expect" => {
+            "expect PART [relative to PART] after STEP: PREDICATE` or `expect STEP succeeds"
+        }
         _ => return None,
     })
 }
@@ -602,6 +612,20 @@ impl Converter {
                 options,
             },
             Rule::release => StatementKind::Release { part: next_ident() },
+            Rule::place => {
+                let part = next_ident();
+                let surface = match other.iter().find(|p| p.as_rule() == Rule::on_table) {
+                    Some(on) => Surface::Table {
+                        span: self.span(on),
+                    },
+                    None => Surface::Onto(next_ident()),
+                };
+                StatementKind::Place {
+                    part,
+                    surface,
+                    options,
+                }
+            }
             Rule::expect => StatementKind::Expect(self.expect(other, span)),
             _ => StatementKind::Task { name: fallback },
         }
@@ -766,9 +790,16 @@ impl Converter {
                     let mut part = empty.clone();
                     let mut step = StepRef::Label(empty.clone());
                     let mut predicate = None;
+                    let mut relative_to = None;
                     for inner in pair.into_inner() {
                         match inner.as_rule() {
                             Rule::ident => part = self.ident(inner),
+                            Rule::relative_to => {
+                                relative_to = inner
+                                    .into_inner()
+                                    .find(|p| p.as_rule() == Rule::ident)
+                                    .map(|p| self.ident(p));
+                            }
                             Rule::step_ref => step = self.step_ref(inner),
                             Rule::predicate => predicate = Some(self.predicate(inner)),
                             _ => {}
@@ -777,6 +808,7 @@ impl Converter {
                     if let Some(predicate) = predicate {
                         kind = ExpectKind::Belief {
                             part,
+                            relative_to,
                             step,
                             predicate: Box::new(predicate),
                         };

@@ -72,6 +72,8 @@ pub struct SimCell {
     last_hand: Option<Vector3<f64>>,
     /// The seed of this run's table: its true height and tilts.
     table_seed: u64,
+    /// Each part's box (full sides, m), for which part the jaws close on.
+    sizes: HashMap<String, Vector3<f64>>,
 }
 
 fn standard_normal(rng: &mut StdRng) -> Vector3<f64> {
@@ -124,6 +126,7 @@ impl SimCell {
             extremes: Extremes::default(),
             last_hand: None,
             table_seed: seed ^ 0x7ab1_e7ab_1e7a_b1e7,
+            sizes: HashMap::new(),
         }
     }
 
@@ -438,6 +441,7 @@ impl Cell for SimCell {
         let table = self.table_motion();
         world.set_table(&table);
         for (index, part) in parts.iter().enumerate() {
+            self.sizes.insert(part.name.clone(), part.size);
             let pose = table * self.placement(index, part);
             world.add_part(part, &pose, &settings);
         }
@@ -764,18 +768,21 @@ impl Cell for SimCell {
         if width < 1e-3 {
             return Ok(GripOutcome::Empty { width: measured });
         }
-        // The part between the pads: the nearest to the TCP.
+        // The part between the pads: the one whose box holds the TCP (a
+        // part set down on another stands over it, centre over centre).
+        let sizes = self.sizes.clone();
         let world = self.world()?;
         let tcp = world.hand_pose().translation.vector;
         let held = world
             .parts
             .keys()
             .filter_map(|name| {
-                world
-                    .part_pose(name)
-                    .map(|p| (name.clone(), (p.translation.vector - tcp).xy().norm()))
+                let pose = world.part_pose(name)?;
+                let local = pose.inverse_transform_point(&tcp.into()).coords;
+                let half = sizes.get(name)? / 2.0;
+                let inside = (0..3).all(|k| local[k].abs() <= half[k] + 3e-3);
+                inside.then(|| (name.clone(), local.norm()))
             })
-            .filter(|(_, d)| *d < 0.05)
             .min_by(|a, b| a.1.total_cmp(&b.1))
             .map(|(name, _)| name);
         match held {

@@ -129,9 +129,10 @@ impl Checker<'_> {
             }
             ast::ExpectKind::Belief {
                 part,
+                relative_to,
                 step,
                 predicate,
-            } => self.belief_expectation(part, step, predicate),
+            } => self.belief_expectation(part, relative_to.as_ref(), step, predicate),
         }?;
         if expect.rate.is_some() && min_pass_rate.is_none() {
             return None;
@@ -154,10 +155,12 @@ impl Checker<'_> {
     pub(super) fn belief_expectation(
         &mut self,
         part: &ast::Ident,
+        relative_to: Option<&ast::Ident>,
         step: &ast::StepRef,
         predicate: &ast::Predicate,
     ) -> Option<ExpectationKind> {
         let part_id = self.resolve_part(part);
+        let reference = relative_to.map(|other| (other, self.resolve_part(other)));
         let slot = self.resolve_step(step);
         let measure = self.measure(predicate);
         // A shrink's bound is a percentage whatever the axis: check it even
@@ -169,10 +172,64 @@ impl Checker<'_> {
             }
             None => None,
         };
+        let reference = match reference {
+            None => None,
+            Some((other, Some(other_id))) if Some(other_id) == part_id => {
+                self.push(
+                    Diagnostic::error(
+                        codes::relative_to_itself,
+                        format!("`{}` relative to itself", part.name),
+                    )
+                    .with_label(other.span, "the same part")
+                    .with_help(format!(
+                        "name the part `{}` is assembled with, or drop `relative to`",
+                        part.name
+                    )),
+                );
+                return None;
+            }
+            Some((other, Some(other_id))) => Some((other, other_id)),
+            Some((_, None)) => return None,
+        };
         let (part_id, slot, measure, bound) = (part_id?, slot?, measure?, bound?);
+        let mut known = true;
+        for (ident, id) in std::iter::once((part, part_id)).chain(reference) {
+            known &= self.has_beliefs(ident, id, slot, step, measure, predicate);
+        }
+        if !known {
+            return None;
+        }
+        let comparison = match predicate.comparison {
+            ast::Comparison::AtMost => Comparison::AtMost,
+            ast::Comparison::Below => Comparison::Below,
+            ast::Comparison::AtLeast => Comparison::AtLeast,
+            ast::Comparison::Above => Comparison::Above,
+        };
+        let step = self.step_id_of_slot(slot)?;
+        Some(ExpectationKind::Belief {
+            part: part_id,
+            relative_to: reference.map(|(_, id)| id),
+            step,
+            measure,
+            comparison,
+            bound,
+        })
+    }
+
+    /// Whether `part` has a belief after the step (and before it, for a
+    /// shrink); a diagnostic when not.
+    fn has_beliefs(
+        &mut self,
+        part: &ast::Ident,
+        part_id: PartId,
+        slot: usize,
+        step: &ast::StepRef,
+        measure: Measure,
+        predicate: &ast::Predicate,
+    ) -> bool {
         let step_name = step.ident().name.clone();
+        let step_span = self.slots[slot].span;
         if self.slots[slot].after[part_id] == Belief::None {
-            let step_span = self.slots[slot].span;
             self.push(
                 Diagnostic::error(
                     codes::no_belief_after_step,
@@ -188,11 +245,10 @@ impl Checker<'_> {
                     part.name
                 )),
             );
-            return None;
+            return false;
         }
         if !matches!(measure, Measure::Sigma(_)) && self.slots[slot].before[part_id] == Belief::None
         {
-            let step_span = self.slots[slot].span;
             self.push(
                 Diagnostic::error(
                     codes::no_belief_before_step,
@@ -207,22 +263,9 @@ impl Checker<'_> {
                     "a shrink compares σ after a step with σ before it; use `sigma(…) <= …` here",
                 ),
             );
-            return None;
+            return false;
         }
-        let comparison = match predicate.comparison {
-            ast::Comparison::AtMost => Comparison::AtMost,
-            ast::Comparison::Below => Comparison::Below,
-            ast::Comparison::AtLeast => Comparison::AtLeast,
-            ast::Comparison::Above => Comparison::Above,
-        };
-        let step = self.step_id_of_slot(slot)?;
-        Some(ExpectationKind::Belief {
-            part: part_id,
-            step,
-            measure,
-            comparison,
-            bound,
-        })
+        true
     }
 
     pub(super) fn measure(&mut self, predicate: &ast::Predicate) -> Option<Measure> {

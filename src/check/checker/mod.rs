@@ -141,6 +141,7 @@ fn step_verb(kind: &StatementKind) -> &'static str {
         StatementKind::Touch { .. } => "touch",
         StatementKind::InsertPin { .. } | StatementKind::InsertPins { .. } => "insert",
         StatementKind::Release { .. } => "release",
+        StatementKind::Place { .. } => "place",
         _ => "",
     }
 }

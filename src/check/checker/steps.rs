@@ -85,6 +85,11 @@ impl Checker<'_> {
                 options,
             } => self.insert_pins(count, moving, target, options),
             StatementKind::Release { part } => self.release(part),
+            StatementKind::Place {
+                part,
+                surface,
+                options,
+            } => self.place(part, surface, options),
             StatementKind::Task { .. }
             | StatementKind::Cell { .. }
             | StatementKind::Part(_)
@@ -670,5 +675,129 @@ impl Checker<'_> {
             self.push(d);
         }
         Some(StepKind::Release { part: id })
+    }
+
+    /// `place PART on table` / `place PART onto OTHER`: the part held, the
+    /// table stated by the cell, or `OTHER` located, free and not the part.
+    /// The regrasp repeats the options of the grasp that took the part.
+    pub(super) fn place(
+        &mut self,
+        part: &ast::Ident,
+        surface: &ast::Surface,
+        options: &[ast::OptionArg],
+    ) -> Option<StepKind> {
+        let specs = [Spec {
+            key: "press",
+            kind: Kind::Positive(Dimension::Force),
+        }];
+        let options = options::read(options, &specs, "`place`", &mut self.diagnostics);
+        let id = self.resolve_part(part);
+        let surface = match surface {
+            ast::Surface::Table { span } => {
+                if !self.facts.has_table {
+                    self.push(
+                        Diagnostic::error(
+                            codes::no_table,
+                            format!("{} states no table to place on", self.facts.name),
+                        )
+                        .with_label(*span, "no known table")
+                        .with_help(
+                            "state the table in the cell file (`[table]`: `height_m`, `centre_xy_m`, `sigma_height_m`, `sigma_tilt_rad`), or place the part onto a located part",
+                        ),
+                    );
+                    None
+                } else {
+                    Some(PlaceSurface::Table)
+                }
+            }
+            ast::Surface::Onto(other) => {
+                let other_id = self.resolve_part(other);
+                match (id, other_id) {
+                    (Some(id), Some(other_id)) if id == other_id => {
+                        self.push(
+                            Diagnostic::error(
+                                codes::place_onto_itself,
+                                format!("`place` of `{}` onto itself", part.name),
+                            )
+                            .with_label(other.span, "the same part")
+                            .with_help("place the held part on the table or onto another part"),
+                        );
+                        None
+                    }
+                    (_, Some(other_id)) => {
+                        self.needs_located(other_id, other, "place onto");
+                        let target = &self.parts[other_id];
+                        let pin = target.features.iter().find(|f| {
+                            f.kind == FeatureKind::Pin
+                                && f.position_in_part.z >= target.size.z / 2.0 - 1e-9
+                        });
+                        match pin {
+                            Some(pin) => {
+                                let d = Diagnostic::error(
+                                    codes::place_on_pin,
+                                    format!(
+                                        "`place` onto `{}`, whose pin `{}` stands out of its top face",
+                                        other.name, pin.name
+                                    ),
+                                )
+                                .with_label(other.span, "the part would land on the pin")
+                                .with_label(pin.span, "this pin")
+                                .with_help(format!(
+                                    "insert onto the pin instead (`insert pin {}.… onto {}.{}`), or place on a flat face",
+                                    part.name, other.name, pin.name
+                                ));
+                                self.push(d);
+                                None
+                            }
+                            None => Some(PlaceSurface::Onto(other_id)),
+                        }
+                    }
+                    _ => None,
+                }
+            }
+        };
+        let id = id?;
+        let grasp = match self.flow.holding() {
+            Some((held, grasp_span)) if held == id => self
+                .steps
+                .iter()
+                .find(|s| s.span == grasp_span)
+                .map(|s| s.kind.clone()),
+            holding => {
+                let mut d = Diagnostic::error(
+                    codes::not_held,
+                    format!("`place` needs `{}` in the gripper", part.name),
+                )
+                .with_label(part.span, "not held");
+                d = match holding {
+                    Some((held, grasp_span)) => {
+                        let held_name = self.parts[held].name.clone();
+                        d.with_label(grasp_span, format!("the gripper holds `{held_name}`"))
+                            .with_help(format!("did you mean `place {held_name} …`?"))
+                    }
+                    None => d.with_help(format!("grasp it first: `grasp {} planar`", part.name)),
+                };
+                self.push(d);
+                return None;
+            }
+        };
+        let (particles, force, sigma_width) = match grasp {
+            Some(StepKind::Grasp {
+                particles,
+                force,
+                sigma_width,
+                ..
+            }) => (particles, force, sigma_width),
+            // The grasp had errors (reported): no typed task anyway.
+            _ => return None,
+        };
+        Some(StepKind::Place {
+            part: id,
+            surface: surface?,
+            press: options.number("press").unwrap_or(defaults::PLACE_PRESS),
+            particles,
+            force,
+            sigma_width,
+        })
     }
 }

@@ -1,0 +1,219 @@
+//! Relative beliefs, for `expect A relative to B after STEP: …`: the
+//! belief about `A`'s pose in `B`'s frame after a step, drawn jointly from
+//! the store wherever the two share an error (a camera both were located
+//! through, the arm's error for the held one) and recorded in the trace on
+//! `B`'s axes, with its NEES against the cell's truth when it knows it.
+
+use super::store::{CameraLink, Frame, PartBelief, jointly_with_camera};
+use super::trace::{RelativeRecord, SigmaRecord};
+use super::{Context, Stop};
+use crate::belief::Particles;
+use crate::record::PoseRecord;
+use nalgebra::Isometry3;
+use rand::SeedableRng;
+use rand::rngs::StdRng;
+
+/// Joint draws per relative record: σ to about 2 % (1/√(2n)).
+pub(super) const RELATIVE_DRAWS: usize = 2000;
+
+/// The pairs (part, reference) the task's expectations ask about.
+pub(super) fn pairs(task: &crate::check::Task) -> Vec<(String, String)> {
+    let mut pairs: Vec<(String, String)> = Vec::new();
+    for e in &task.expectations {
+        if let crate::check::ExpectationKind::Belief {
+            part,
+            relative_to: Some(reference),
+            ..
+        } = &e.kind
+        {
+            let pair = (
+                task.parts[*part].name.clone(),
+                task.parts[*reference].name.clone(),
+            );
+            if !pairs.contains(&pair) {
+                pairs.push(pair);
+            }
+        }
+    }
+    pairs
+}
+
+/// Draws of one part in the base, with how they were made.
+struct InBase {
+    poses: Vec<Isometry3<f64>>,
+    /// The camera draws they were made with, when kept.
+    cameras: Option<(String, Vec<Isometry3<f64>>)>,
+}
+
+/// The records of every asked pair whose two parts have beliefs after the
+/// step. Drawn from their own generator, seeded from the run's seed and
+/// the step, so that asking changes nothing else in the run.
+pub(super) fn records(
+    ctx: &mut Context<'_>,
+    pairs: &[(String, String)],
+    step: usize,
+) -> Result<Vec<RelativeRecord>, Stop> {
+    let mut out = Vec::new();
+    if pairs.is_empty() {
+        return Ok(out);
+    }
+    let mut rng = StdRng::seed_from_u64(
+        ctx.config
+            .seed
+            .wrapping_mul(0x9E37_79B9_7F4A_7C15)
+            .wrapping_add(step as u64 + 1),
+    );
+    // The tool's pose, read once, when a held part is asked about.
+    let mut tool: Option<Isometry3<f64>> = None;
+    for (part, reference) in pairs {
+        let (Some(a), Some(b)) = (
+            ctx.store.get(part).cloned(),
+            ctx.store.get(reference).cloned(),
+        ) else {
+            continue;
+        };
+        if tool.is_none() && (a.frame == Frame::Gripper || b.frame == Frame::Gripper) {
+            tool = Some(ctx.cell(|c, _| c.tool_pose())?);
+        }
+        let (draws_a, draws_b, how) = joint(ctx, &a, &b, tool.as_ref(), &mut rng);
+        let relative: Vec<Isometry3<f64>> = draws_a
+            .iter()
+            .zip(&draws_b)
+            .map(|(a, b)| b.inverse() * a)
+            .collect();
+        let Ok(gaussian) = Particles::uniform(relative).fit_gaussian() else {
+            continue;
+        };
+        let truth = ctx
+            .truth()
+            .and_then(|t| Some(t.part_in_base(reference)?.inverse() * t.part_in_base(part)?));
+        let nees = truth.map(|t| gaussian.nees(&t));
+        let s = gaussian.sigmas();
+        out.push(RelativeRecord {
+            part: part.clone(),
+            relative_to: reference.clone(),
+            mean: PoseRecord::from(gaussian.mean()),
+            sigma: SigmaRecord {
+                x_m: s.trans.x,
+                y_m: s.trans.y,
+                z_m: s.trans.z,
+                rx_rad: s.rot.x,
+                ry_rad: s.rot.y,
+                rz_rad: s.rot.z,
+            },
+            volume: gaussian.volume(),
+            truth: truth.as_ref().map(PoseRecord::from),
+            nees: nees.map(|(n, _)| n),
+            nees_dof: nees.map(|(_, d)| d),
+            drawn: how,
+        });
+    }
+    Ok(out)
+}
+
+/// Joint draws of `a` and `b` in the base, and how they were drawn. The
+/// held part (if any) is drawn first, with the arm's error it keeps, else
+/// one whose particles keep their camera draws; the other jointly with the
+/// first's camera draws when it shares the camera;
+/// two located parts through one set of draws of their common camera;
+/// otherwise independently.
+fn joint(
+    ctx: &mut Context<'_>,
+    a: &PartBelief,
+    b: &PartBelief,
+    tool: Option<&Isometry3<f64>>,
+    rng: &mut StdRng,
+) -> (Vec<Isometry3<f64>>, Vec<Isometry3<f64>>, String) {
+    let n = RELATIVE_DRAWS;
+    let keeps_cameras = |p: &PartBelief| matches!(p.link, Some(CameraLink::Drawn { .. }));
+    let swap = b.frame == Frame::Gripper
+        || (a.frame != Frame::Gripper && !keeps_cameras(a) && keeps_cameras(b));
+    let (first, second) = if swap { (b, a) } else { (a, b) };
+    let drawn = in_base(ctx, first, tool, rng);
+    let joint_second = match &drawn.cameras {
+        Some((camera, cameras)) if !ctx.config.independent => {
+            jointly_with_camera(second, camera, cameras, rng)
+                .map(|poses| (poses, format!("jointly through `{camera}`")))
+        }
+        _ => None,
+    };
+    let (first_poses, second_poses, how) = match joint_second {
+        Some((poses, how)) => (drawn.poses, poses, how),
+        None => match common_camera(first, second) {
+            Some(camera) if !ctx.config.independent => match ctx.camera_full(&camera) {
+                Ok(pose) => {
+                    let cameras = pose.sample(n, rng);
+                    match (
+                        jointly_with_camera(first, &camera, &cameras, rng),
+                        jointly_with_camera(second, &camera, &cameras, rng),
+                    ) {
+                        (Some(f), Some(s)) => (f, s, format!("jointly through `{camera}`")),
+                        _ => independent(ctx, drawn.poses, second, tool, rng),
+                    }
+                }
+                Err(_) => independent(ctx, drawn.poses, second, tool, rng),
+            },
+            _ => independent(ctx, drawn.poses, second, tool, rng),
+        },
+    };
+    if swap {
+        (second_poses, first_poses, how)
+    } else {
+        (first_poses, second_poses, how)
+    }
+}
+
+fn independent(
+    ctx: &mut Context<'_>,
+    first: Vec<Isometry3<f64>>,
+    second: &PartBelief,
+    tool: Option<&Isometry3<f64>>,
+    rng: &mut StdRng,
+) -> (Vec<Isometry3<f64>>, Vec<Isometry3<f64>>, String) {
+    let second = in_base(ctx, second, tool, rng).poses;
+    (first, second, "independently".to_string())
+}
+
+/// The camera both parts were located through, as Gaussians.
+fn common_camera(a: &PartBelief, b: &PartBelief) -> Option<String> {
+    let located = |p: &PartBelief| match &p.link {
+        Some(CameraLink::Located { camera, .. }) => Some(camera.clone()),
+        _ => None,
+    };
+    let camera = located(a)?;
+    (located(b)? == camera).then_some(camera)
+}
+
+/// Draws of a belief in the base: a held one through the tool with the
+/// arm's error each particle keeps (fresh draws when it keeps none).
+fn in_base(
+    ctx: &mut Context<'_>,
+    belief: &PartBelief,
+    tool: Option<&Isometry3<f64>>,
+    rng: &mut StdRng,
+) -> InBase {
+    let n = RELATIVE_DRAWS;
+    let draws = belief.draws(n, rng);
+    let cameras = draws.cameras.map(|c| (c.camera, c.base_from_camera));
+    let poses = match (belief.frame, tool) {
+        (Frame::Gripper, Some(tool)) => {
+            let robot = &ctx.description.robot;
+            let errors = draws.robot.unwrap_or_else(|| {
+                super::store::RobotError::draw(
+                    n,
+                    robot.orientation_sigma_rad,
+                    robot.repeatability_m,
+                    rng,
+                )
+            });
+            draws
+                .poses
+                .iter()
+                .zip(&errors)
+                .map(|(p, e)| e.apply(tool) * p)
+                .collect()
+        }
+        _ => draws.poses,
+    };
+    InBase { poses, cameras }
+}

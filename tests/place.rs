@@ -1,0 +1,123 @@
+//! `tasks/place.task` in the sim: `place peg on table` leaves the peg's
+//! height in the hand within the arm's stated accuracy and its tilts below
+//! 0.1°, honestly (NEES against the sim's truth); `place peg onto plate`
+//! sets it down where the plate's top face is; the relative expectations
+//! are measured on joint draws.
+//!
+//! Seeds: 4 in the debug default suite, 16 in release;
+//! `SIGMATASK_PLACE_SEEDS=200 cargo test --release --test place --
+//! --nocapture` is the long run (it prints the figures; `python3
+//! scripts/honesty.py tasks/place.task 200` prints every step's).
+
+#[path = "common/runs.rs"]
+mod runs;
+
+use sigmatask::exec::{RunOutcome, StepRecord, Trace};
+
+fn seeds() -> u64 {
+    std::env::var("SIGMATASK_PLACE_SEEDS")
+        .ok()
+        .and_then(|n| n.parse().ok())
+        .unwrap_or(if cfg!(debug_assertions) { 4 } else { 16 })
+}
+
+fn step<'a>(trace: &'a Trace, label: &str) -> &'a StepRecord {
+    trace
+        .steps
+        .iter()
+        .find(|s| s.label.as_deref() == Some(label))
+        .unwrap_or_else(|| panic!("seed {}: no step `{label}`", trace.seed))
+}
+
+/// The mean of a NEES over runs must be within this of its dof `d`: 4σ of
+/// the mean of `n` χ²_d draws (σ² = 2d/n), so that an honest belief fails
+/// about once in 30 000 runs of the test.
+fn nees_band(d: f64, n: usize) -> f64 {
+    4.0 * (2.0 * d / n as f64).sqrt()
+}
+
+#[test]
+fn placed_on_the_table_the_peg_takes_its_height_and_tilts_from_it_honestly() {
+    let n = seeds();
+    let traces = runs::traces("tasks/place.task", None, n);
+    let description = sigmatask::compile(
+        &std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/tasks/place.task"))
+            .expect("task"),
+        Some(std::path::Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/tasks/place.task"
+        ))),
+    )
+    .cell;
+    let accuracy = description.robot.position_sigma_m;
+    let mut nees = Vec::new();
+    for trace in &traces {
+        assert_eq!(
+            trace.outcome,
+            RunOutcome::Succeeded,
+            "seed {}: {:?}",
+            trace.seed,
+            trace.steps.last().map(|s| &s.outcome)
+        );
+        let down = step(trace, "down");
+        let peg = &down.parts["peg"];
+        let s = &peg.sigma_part_frame;
+        assert!(
+            s.z_m <= accuracy,
+            "seed {}: σz in the hand {:.3} mm",
+            trace.seed,
+            s.z_m * 1e3
+        );
+        assert!(
+            s.rx_rad.to_degrees() < 0.1 && s.ry_rad.to_degrees() < 0.1,
+            "seed {}: tilts {:.3}° {:.3}°",
+            trace.seed,
+            s.rx_rad.to_degrees(),
+            s.ry_rad.to_degrees()
+        );
+        nees.push(peg.nees.expect("the sim knows the truth"));
+        // Set down on the plate, the peg stands on its top face: the
+        // physics agrees with the plan (the contact came where expected).
+        let up = step(trace, "up");
+        let record = match &up.details {
+            sigmatask::record::StepDetails::Place(record) => record,
+            other => panic!("not a place record: {other:?}"),
+        };
+        let (expected, travelled, sigma) = (
+            record.expected_travel_m.expect("expected"),
+            record.travelled_m.expect("travelled"),
+            record.sigma_travel_m.expect("σ"),
+        );
+        assert!(
+            (travelled - expected).abs() < 5.0 * sigma + 0.5e-3,
+            "seed {}: met the plate {:.2} mm from where expected",
+            trace.seed,
+            (travelled - expected) * 1e3
+        );
+        let relative = up
+            .relative
+            .iter()
+            .find(|r| r.part == "peg" && r.relative_to == "plate")
+            .expect("the relative belief the expectation asks about");
+        assert!(relative.drawn.contains("jointly"), "{}", relative.drawn);
+        let truth = relative.truth.as_ref().expect("truth");
+        // The peg stood with its centre 55 mm above the plate's top, 65
+        // above its centre, and was lifted 10 mm once grasped again.
+        assert!(
+            (truth.xyz_m[2] - 0.075).abs() < 0.5e-3,
+            "seed {}: the peg's centre is {:.2} mm above the plate's",
+            trace.seed,
+            truth.xyz_m[2] * 1e3
+        );
+    }
+    let mean = nees.iter().sum::<f64>() / nees.len() as f64;
+    let inside = nees.iter().filter(|&&v| v <= 12.592).count() as f64 / nees.len() as f64;
+    println!(
+        "place peg on table, {n} seeds: NEES in the hand {mean:.2} / 6, {:.1} % inside the 95 % region",
+        inside * 100.0
+    );
+    assert!(
+        (mean - 6.0).abs() < nees_band(6.0, nees.len()),
+        "NEES {mean:.2} over {n} seeds"
+    );
+}
