@@ -291,6 +291,7 @@ pub(super) fn place(
                 face_point: top.axis * top.half,
                 face_normal: top.axis,
                 face,
+                target_draws: None,
             };
             seated(
                 ctx,

@@ -347,9 +347,12 @@ pub(super) fn release(
 }
 
 /// σ of a seated face's height on the face it sits on (m) and of its two
-/// tilts (rad): flat machined faces pressed together.
-const SEAT_SIGMA_HEIGHT: f64 = 2e-5;
-const SEAT_SIGMA_TILT: f64 = 2e-4;
+/// tilts (rad): flat machined faces pressed together, 5 µm of height and
+/// 1 µm of flatness across a 20 mm face. The sim's faces are exact
+/// (seated on the pin in `tasks/single_pin.task`, 60 seeds: 4 µrad and
+/// 0.06 µm rms); what is stated here is for real parts.
+const SEAT_SIGMA_HEIGHT: f64 = 5e-6;
+const SEAT_SIGMA_TILT: f64 = 5e-5;
 
 /// A released part conditioned on its face sitting on the target's: each
 /// particle on the face of a draw of the target, drawn through the camera
@@ -395,24 +398,36 @@ pub(super) fn seated(
         }
         Representation::Particles(particles) => {
             let n = particles.len();
-            let shared = match link {
-                Some(CameraLink::Drawn {
-                    camera,
-                    base_from_camera,
-                }) if base_from_camera.len() == n && !ctx.config.independent => {
+            let aligned = seat.target_draws.clone().filter(|d| d.len() == n);
+            let shared = match (aligned.is_some(), link) {
+                (true, _) => None,
+                (
+                    false,
+                    Some(CameraLink::Drawn {
+                        camera,
+                        base_from_camera,
+                    }),
+                ) if base_from_camera.len() == n && !ctx.config.independent => {
                     jointly_with_camera(&target, camera, base_from_camera, &mut ctx.rng)
                 }
                 _ => None,
             };
-            let targets = match shared {
-                Some(targets) => {
+            let targets = match (aligned, shared) {
+                (Some(targets), _) => {
+                    log.approximations.push(format!(
+                        "{name}: seated on {}'s face, each particle on the target's draw the insertion fused it with",
+                        seat.target
+                    ));
+                    targets
+                }
+                (None, Some(targets)) => {
                     log.approximations.push(format!(
                         "{name}: seated on {}'s face, drawn through the camera they share",
                         seat.target
                     ));
                     targets
                 }
-                None => {
+                (None, None) => {
                     log.approximations.push(format!(
                         "{name}: seated on {}'s face, its draws taken as independent of {name}'s",
                         seat.target
@@ -885,6 +900,7 @@ mod tests {
                         half: 0.055,
                         name: "-z",
                     },
+                    target_draws: None,
                 }),
             );
             let done = finish(ctx, StepDetails::Release, |ctx, out| release(ctx, 0, out));
@@ -900,16 +916,17 @@ mod tests {
         };
         let g = p.fit_gaussian().expect("particles");
         // On the face: the centre 55 mm above obj1's top (z = −0.045 m),
-        // its height σ obj1's 0.1 mm with the seat's 20 µm, its tilts
-        // obj1's 0.02° with the seat's 0.2 mrad (3000-draw tolerance 10 %).
+        // its height σ obj1's 0.1 mm with the seat's 5 µm, its tilts
+        // obj1's 0.02° with the seat's 0.05 mrad, whatever the hand said
+        // (set down, not fused; 4000-draw tolerance 10 %).
         assert!(
             (g.mean().translation.z - 0.01).abs() < 2e-5,
             "{}",
             g.mean().translation.z
         );
         let sz = g.cov_trans()[(2, 2)].sqrt();
-        assert!((sz / (1e-8f64 + 4e-10).sqrt() - 1.0).abs() < 0.1, "{sz}");
-        let tilt = (0.02f64.to_radians().powi(2) + 4e-8).sqrt();
+        assert!((sz / (1e-8f64 + 2.5e-11).sqrt() - 1.0).abs() < 0.1, "{sz}");
+        let tilt = (0.02f64.to_radians().powi(2) + 2.5e-9).sqrt();
         for axis in 0..2 {
             let s = g.cov_rot()[(axis, axis)].sqrt();
             assert!((s / tilt - 1.0).abs() < 0.1, "{axis}: {s} vs {tilt}");

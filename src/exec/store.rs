@@ -228,6 +228,10 @@ pub struct Seat {
     pub face_normal: nalgebra::Vector3<f64>,
     /// The seated part's face on it (its own frame).
     pub face: crate::estimate::surface::Face,
+    /// Draws of the target made jointly with the seated part's particles,
+    /// one per particle (an insertion's fusion leaves them): the release
+    /// seats each particle on its own draw.
+    pub target_draws: Option<Vec<Isometry3<f64>>>,
 }
 
 /// Particles drawn through a camera (`own[k]` the camera pose particle `k`

@@ -20,6 +20,9 @@
 //!    hole is found) or the path or `timeout` runs out (a pattern passed
 //!    without a drop is followed once more, half a spacing across), then
 //!    push to depth with the wrist re-centred where the hand is.
+//! 5. **Measurement.** Home, the held feature is on the target's axis to
+//!    the clearance: fused into both parts' beliefs (`fuse.rs`), and the
+//!    part seated on the target's face for its release.
 //!
 //! With `pins=2` the part is also turned about the axis to lay the line of
 //! its features over the target's. The second feature's misalignment once
@@ -42,8 +45,9 @@
 //! The planning (the contact pose, the draws, the region, the turns) is
 //! `plan::insert`'s; the step reads as its phases: [`setup`], [`plan`]
 //! (`plan.rs`: the plan in the executor and its record), [`approach`] and
-//! [`search`] (`search.rs`: the motions), [`push_home`].
+//! [`search`] (`search.rs`: the motions), [`push_home`], [`fuse::fuse`].
 
+mod fuse;
 mod plan;
 mod search;
 
@@ -254,8 +258,23 @@ pub(super) fn insert(
     if !outcome.is_ok() {
         return Ok(outcome);
     }
-    // Home: the held part's face sits on the target's, which its release
-    // conditions on.
+    // Home: the insertion measures both parts (see `fuse`).
+    let tool = ctx.cell(|c, _| c.tool_pose())?;
+    let mut pairs = vec![fuse::Pair {
+        moving: s.moving_point,
+        target: s.target_point,
+        clearance: s.clearance,
+    }];
+    if let Some(second) = &s.second {
+        pairs.push(fuse::Pair {
+            moving: second.moving,
+            target: second.target,
+            clearance: s.clearance,
+        });
+    }
+    let fused = fuse::fuse(ctx, &s.moving.name, &s.target.name, &tool, &pairs)?;
+    // The held part's face sits on the target's, which its release
+    // conditions on, each particle on its own draw of the target.
     let sign = |z: f64| if z >= 0.0 { 1.0 } else { -1.0 };
     let (m, t) = (&s.moving_feature.position, &s.target_feature.position);
     ctx.store.seat(
@@ -269,16 +288,19 @@ pub(super) fn insert(
                 half: m.z.abs(),
                 name: if m.z >= 0.0 { "+z" } else { "-z" },
             },
+            target_draws: Some(fused.target_draws),
         }),
     );
-    // In, the relative position is known to the clearance: uniform over a
-    // disc of radius c, σ = c/2 per axis.
-    record.relative_sigma_after_m = Some(s.clearance / 2.0);
+    // In, the relative position is known to the clearance: on the circle
+    // of radius c at worst, σ = c/√2 per axis (see `fuse`).
+    out.record.relative_sigma_after_m = Some(s.clearance / std::f64::consts::SQRT_2);
     out.log.approximations.push(format!(
-        "{} on {}: the relative position collapsed to the clearance (σ {:.2} mm); the parts' own beliefs are not fused with it (the release seats the part on the target's face)",
+        "{} on {}: the feature{} on the target's axis to the clearance (σ {:.2} mm) fused into both parts (ensemble Kalman over their {} draws); the depth and tilts wait for the release's seat",
         s.moving.name,
         s.target.name,
-        s.clearance / 2.0 * 1e3
+        if pairs.len() > 1 { "s" } else { "" },
+        s.clearance / std::f64::consts::SQRT_2 * 1e3,
+        if fused.joint { "joint" } else { "independent" }
     ));
     Ok(StepOutcome::Ok)
 }
