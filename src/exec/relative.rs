@@ -125,6 +125,9 @@ fn joint(
     rng: &mut StdRng,
 ) -> (Vec<Isometry3<f64>>, Vec<Isometry3<f64>>, String) {
     let n = RELATIVE_DRAWS;
+    if let Some(draws) = aligned(ctx, a, b, tool, rng) {
+        return draws;
+    }
     let keeps_cameras = |p: &PartBelief| matches!(p.link, Some(CameraLink::Drawn { .. }));
     let swap = b.frame == Frame::Gripper
         || (a.frame != Frame::Gripper && !keeps_cameras(a) && keeps_cameras(b));
@@ -161,6 +164,71 @@ fn joint(
     } else {
         (first_poses, second_poses, how)
     }
+}
+
+/// Particles of two parts aligned one to one (an insertion's fusion leaves
+/// the target's particles drawn with the held ones' camera draws, index by
+/// index): drawn with the same indices, so their joint is kept exactly.
+fn aligned(
+    ctx: &mut Context<'_>,
+    a: &PartBelief,
+    b: &PartBelief,
+    tool: Option<&Isometry3<f64>>,
+    rng: &mut StdRng,
+) -> Option<(Vec<Isometry3<f64>>, Vec<Isometry3<f64>>, String)> {
+    use super::store::Representation;
+    let (Representation::Particles(pa), Representation::Particles(pb)) =
+        (&a.representation, &b.representation)
+    else {
+        return None;
+    };
+    let (
+        Some(CameraLink::Drawn {
+            camera,
+            base_from_camera: ca,
+        }),
+        Some(CameraLink::Drawn {
+            base_from_camera: cb,
+            ..
+        }),
+    ) = (&a.link, &b.link)
+    else {
+        return None;
+    };
+    if pa.len() != pb.len() || ca.len() != pa.len() || ca != cb || ctx.config.independent {
+        return None;
+    }
+    let picks = pa.weights().systematic_indices(RELATIVE_DRAWS, rng);
+    let robot = ctx.description.robot.clone();
+    let to_base = |belief: &PartBelief,
+                   p: &crate::belief::Particles,
+                   rng: &mut StdRng|
+     -> Vec<Isometry3<f64>> {
+        match (belief.frame, tool) {
+            (Frame::Gripper, Some(tool)) => {
+                let errors = match &belief.robot {
+                    Some(errors) if errors.len() == p.len() => errors.clone(),
+                    _ => super::store::RobotError::draw(
+                        p.len(),
+                        robot.orientation_sigma_rad,
+                        robot.repeatability_m,
+                        rng,
+                    ),
+                };
+                picks
+                    .iter()
+                    .map(|&k| errors[k].apply(tool) * p.poses()[k])
+                    .collect()
+            }
+            _ => picks.iter().map(|&k| p.poses()[k]).collect(),
+        }
+    };
+    let (da, db) = (to_base(a, pa, rng), to_base(b, pb, rng));
+    Some((
+        da,
+        db,
+        format!("jointly, particle by particle (drawn through `{camera}` together)"),
+    ))
 }
 
 fn independent(
