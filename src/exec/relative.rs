@@ -38,6 +38,9 @@ pub(super) fn pairs(task: &crate::check::Task) -> Vec<(String, String)> {
     pairs
 }
 
+/// Joint draws of two parts in the base, and how they were drawn.
+type Joint = (Vec<Isometry3<f64>>, Vec<Isometry3<f64>>, String);
+
 /// Draws of one part in the base, with how they were made.
 struct InBase {
     poses: Vec<Isometry3<f64>>,
@@ -123,7 +126,7 @@ fn joint(
     b: &PartBelief,
     tool: Option<&Isometry3<f64>>,
     rng: &mut StdRng,
-) -> (Vec<Isometry3<f64>>, Vec<Isometry3<f64>>, String) {
+) -> Joint {
     let n = RELATIVE_DRAWS;
     if let Some(draws) = aligned(ctx, a, b, tool, rng) {
         return draws;
@@ -175,7 +178,7 @@ fn aligned(
     b: &PartBelief,
     tool: Option<&Isometry3<f64>>,
     rng: &mut StdRng,
-) -> Option<(Vec<Isometry3<f64>>, Vec<Isometry3<f64>>, String)> {
+) -> Option<Joint> {
     use super::store::Representation;
     let (Representation::Particles(pa), Representation::Particles(pb)) =
         (&a.representation, &b.representation)
@@ -237,7 +240,7 @@ fn independent(
     second: &PartBelief,
     tool: Option<&Isometry3<f64>>,
     rng: &mut StdRng,
-) -> (Vec<Isometry3<f64>>, Vec<Isometry3<f64>>, String) {
+) -> Joint {
     let second = in_base(ctx, second, tool, rng).poses;
     (first, second, "independently".to_string())
 }
