@@ -5,9 +5,9 @@
 //! independent (`ExecConfig::independent`).
 //!
 //! The test asserts the joint region and predicted time at least 1.5×
-//! smaller; the success rate (19 of 20 seeds in release, 89 of 100 in the
-//! long run; the target is all of them) and the offset's NEES are
-//! printed. The failures are searches that pass over a hole inside the
+//! smaller; the success rate (19 of 20 seeds in release, 94 of 100 in the
+//! long run since the first insertion is fused into both parts, 89 before;
+//! the target is all of them) and the offset's NEES are printed. The failures are searches that pass over a hole inside the
 //! region and do not catch it: the middle part is free on the base's pin,
 //! and the press drags it along within that clearance.
 //!
