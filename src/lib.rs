@@ -46,6 +46,7 @@ pub mod check;
 pub mod diagnostic;
 pub mod estimate;
 pub mod exec;
+pub mod geometry;
 pub mod model;
 pub mod plan;
 pub mod record;
@@ -139,6 +140,25 @@ impl Compiled {
         let (trace, beliefs) = exec::execute(task, &self.cell, cell, config)?;
         Ok(Run { trace, beliefs })
     }
+}
+
+/// The largest part file read (bytes): 5 million facets of binary STL.
+const PART_FILE_LIMIT: u64 = 250_000_000;
+
+/// A part file's bytes: a regular file, no larger than the limit.
+fn read_part_file(path: &Path) -> Result<Vec<u8>, String> {
+    let meta = std::fs::metadata(path).map_err(|e| e.to_string())?;
+    if !meta.is_file() {
+        return Err("not a regular file".to_string());
+    }
+    if meta.len() > PART_FILE_LIMIT {
+        return Err(format!(
+            "{} MB, larger than the {} MB a part file may have",
+            meta.len() / 1_000_000,
+            PART_FILE_LIMIT / 1_000_000
+        ));
+    }
+    std::fs::read(path).map_err(|e| e.to_string())
 }
 
 /// Why a cell file gave no description.
@@ -251,7 +271,14 @@ pub fn compile_in(source: &str, task_path: Option<&Path>, cell_path: Option<&Pat
             ),
         }
     }
-    let checked = check::check(&parsed.file, source, &cell_facts(&cell));
+    let folder = task_path
+        .and_then(Path::parent)
+        .unwrap_or_else(|| Path::new(""));
+    let mut files = check::Files::default();
+    for path in check::named_files(&parsed.file) {
+        files.insert(&path, read_part_file(&folder.join(&path)));
+    }
+    let checked = check::check_with_files(&parsed.file, source, &cell_facts(&cell), &files);
     diagnostics.extend(checked.diagnostics);
     diagnostics.sort_by_key(|d| d.primary_span().map_or(0, |s| s.start));
     let task = if diagnostics.iter().any(diagnostic::Diagnostic::is_error) {

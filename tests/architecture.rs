@@ -103,7 +103,8 @@ fn module_boundaries_hold() {
         &["crate::belief", "crate::exec", "crate::syntax", "pest"],
         &[],
     ));
-    // The checker proves facts about the text; it runs nothing.
+    // The checker proves facts about the text and the files it is handed;
+    // it runs nothing and reads nothing.
     violations.extend(forbid(
         "check",
         &[
@@ -112,7 +113,15 @@ fn module_boundaries_hold() {
             "crate::cell",
             "pest",
             "rapier",
+            "std::fs",
         ],
+        &[],
+    ));
+    // The geometry layer proves and queries shapes on parry; the caller
+    // hands it bytes: it reads no file and knows no other layer.
+    violations.extend(forbid(
+        "geometry",
+        &["std::fs", "rapier", "pest", "miette", "crate::"],
         &[],
     ));
     // Only the sim cell touches rapier; only the parser touches pest; only
@@ -216,13 +225,17 @@ fn the_layers_depend_only_downwards_and_never_in_a_cycle() {
         ("stats", &[]),
         ("suggest", &[]),
         ("model", &[]),
+        ("geometry", &[]),
         ("belief", &[]),
         ("diagnostic", &["span"]),
         ("syntax", &["span", "diagnostic", "suggest"]),
-        ("check", &["span", "syntax", "diagnostic", "suggest"]),
+        (
+            "check",
+            &["span", "syntax", "diagnostic", "suggest", "geometry"],
+        ),
         ("search", &["belief"]),
         ("record", &["search"]),
-        ("estimate", &["belief", "model"]),
+        ("estimate", &["belief", "geometry", "model"]),
         ("plan", &["belief", "model", "record", "search"]),
         ("cell", &["model"]),
         (
@@ -233,6 +246,7 @@ fn the_layers_depend_only_downwards_and_never_in_a_cycle() {
                 "check",
                 "diagnostic",
                 "estimate",
+                "geometry",
                 "model",
                 "plan",
                 "record",

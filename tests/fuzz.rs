@@ -39,15 +39,17 @@ enum Target {
     Runs,
     Server,
     Client,
+    Stl,
 }
 
-const TARGETS: [Target; 6] = [
+const TARGETS: [Target; 7] = [
     Target::Task,
     Target::Cell,
     Target::Pairs,
     Target::Runs,
     Target::Server,
     Target::Client,
+    Target::Stl,
 ];
 
 impl Target {
@@ -59,6 +61,7 @@ impl Target {
             Target::Runs => "runs",
             Target::Server => "server",
             Target::Client => "client",
+            Target::Stl => "stl",
         }
     }
 
@@ -76,6 +79,7 @@ impl Target {
             Target::Pairs => &[("tests/data/fuzz/corpus/pairs", "json")],
             Target::Runs => &[("tests/data/fuzz/corpus/runs", "jsonl")],
             Target::Server | Target::Client => &[("tests/data/fuzz/corpus/protocol", "ndjson")],
+            Target::Stl => &[("tests/data/fuzz/corpus/stl", "stl")],
         }
     }
 
@@ -192,6 +196,21 @@ impl Target {
                 "#",
                 "substeps = 0",
                 "address = \"h:1\"",
+            ],
+            Target::Stl => &[
+                "solid s\n",
+                "endsolid s\n",
+                "facet normal 0 0 1\n",
+                "outer loop\n",
+                "vertex 0 0 0\n",
+                "vertex ",
+                "endloop\n",
+                "endfacet\n",
+                "1e308",
+                "-0",
+                "NaN",
+                "inf",
+                "1e-320",
             ],
             Target::Pairs | Target::Runs | Target::Server | Target::Client => &[
                 "{",
@@ -402,6 +421,22 @@ fn exercise(target: Target, input: &str, harness: &mut Harness) {
         }
         Target::Cell => {
             let _ = CellDescription::from_toml(input, "fuzz.toml");
+        }
+        Target::Stl => {
+            use sigmatask::geometry::{features, mesh::Mesh, stl};
+            if let Ok(facets) = stl::parse(input.as_bytes())
+                && let Ok(mesh) = Mesh::from_facets(&facets, 1e-3)
+            {
+                let (lo, hi) = mesh.bounds();
+                let c = (lo + hi) / 2.0;
+                let depth = (hi.z - lo.z) / 2.0;
+                let bottom = nalgebra::Vector3::new(c.x, c.y, lo.z);
+                let _ = features::find_hole(&mesh, &bottom, 0.002, depth);
+                let top = nalgebra::Vector3::new(c.x, c.y, hi.z);
+                let _ = features::find_pin_seat(&mesh, &top, 0.002);
+                let _ = mesh.section_hull(c.z);
+                let _ = mesh.centroid();
+            }
         }
         Target::Pairs => {
             let _ = sigmatask::calibration::calibrate_text(input);

@@ -72,5 +72,55 @@ pub struct Checked {
 /// assert_eq!(task.parts[0].size.x, 0.02);
 /// ```
 pub fn check(file: &TaskFile, source: &str, facts: &CellFacts) -> Checked {
-    checker::check(file, source, facts)
+    checker::check(file, source, facts, &Files::default())
+}
+
+/// Like [`check`], with the bytes of the files the task names (its parts'
+/// meshes), read by the caller: the checker proves them but reads nothing.
+pub fn check_with_files(
+    file: &TaskFile,
+    source: &str,
+    facts: &CellFacts,
+    files: &Files,
+) -> Checked {
+    checker::check(file, source, facts, files)
+}
+
+/// The files a task names, by the path as written, each read or with the
+/// reason it could not be.
+#[derive(Debug, Clone, Default)]
+pub struct Files {
+    by_path: std::collections::HashMap<String, Result<std::sync::Arc<Vec<u8>>, String>>,
+}
+
+impl Files {
+    /// Records what reading `path` (as written in the task) gave.
+    pub fn insert(&mut self, path: &str, read: Result<Vec<u8>, String>) {
+        self.by_path
+            .insert(path.to_string(), read.map(std::sync::Arc::new));
+    }
+
+    /// What reading `path` gave; `None` when it was not read at all.
+    pub fn get(&self, path: &str) -> Option<&Result<std::sync::Arc<Vec<u8>>, String>> {
+        self.by_path.get(path)
+    }
+}
+
+/// The files a parsed task names: each `mesh("PATH", …)`'s path, as written.
+pub fn named_files(file: &TaskFile) -> Vec<String> {
+    let mut paths = Vec::new();
+    for statement in &file.statements {
+        if let crate::syntax::ast::StatementKind::Part(part) = &statement.kind {
+            if part.shape.name == "mesh" {
+                for arg in &part.shape_args {
+                    if let crate::syntax::ast::Value::Text { text, .. } = arg {
+                        if !paths.contains(text) {
+                            paths.push(text.clone());
+                        }
+                    }
+                }
+            }
+        }
+    }
+    paths
 }

@@ -4,6 +4,7 @@
 //! an index, every step in source order with its options filled in from
 //! documented defaults.
 
+pub use crate::geometry::PartShape;
 use crate::syntax::Span;
 use nalgebra::Vector3;
 use serde::Serialize;
@@ -37,13 +38,20 @@ impl Task {
     }
 }
 
-/// A part of known geometry. Its frame is at the box's centre, z up.
+/// A part of known geometry. A box's frame is at its centre, z up; a
+/// mesh's is the file's own frame.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Part {
     /// The part's name.
     pub name: String,
-    /// The box's full side lengths along the part's x, y, z (m).
+    /// The box's full side lengths along the part's x, y, z (m); for a
+    /// mesh, its bounds' side lengths.
     pub size: Vector3<f64>,
+    /// The solid: a box, or a mesh proved closed, oriented and carrying
+    /// its declared holes and pin seats.
+    pub shape: PartShape,
+    /// A mesh's file, as written (relative to the task file).
+    pub mesh_file: Option<String>,
     /// Clamped in the cell: never moves.
     pub fixed: bool,
     /// Pins and holes, in declaration order.
@@ -71,6 +79,10 @@ pub struct Feature {
     pub kind: FeatureKind,
     /// The centre of the feature's base, in the part's frame (m).
     pub position_in_part: Vector3<f64>,
+    /// The way the feature faces along the part's z (±1): a pin stands out
+    /// and a hole opens this way. A box's is the sign of the feature's z; a
+    /// mesh's is found on the mesh.
+    pub outward: f64,
     /// Radius (m).
     pub radius: f64,
     /// A pin's length or a hole's depth (m).
@@ -239,6 +251,22 @@ pub enum PlaceSurface {
 }
 
 impl StepKind {
+    /// The parts the step acts on or measures.
+    pub fn parts(&self) -> Vec<PartId> {
+        match self {
+            StepKind::Calibrate { .. } => Vec::new(),
+            StepKind::Locate { part, .. }
+            | StepKind::Grasp { part, .. }
+            | StepKind::Touch { part, .. }
+            | StepKind::Release { part } => vec![*part],
+            StepKind::Insert(insert) => vec![insert.moving, insert.target],
+            StepKind::Place { part, surface, .. } => match surface {
+                PlaceSurface::Table => vec![*part],
+                PlaceSurface::Onto(other) => vec![*part, *other],
+            },
+        }
+    }
+
     /// The step's verb as the language spells it.
     pub fn verb(&self) -> &'static str {
         match self {

@@ -26,6 +26,7 @@
 use crate::belief::left_perturbation;
 use crate::belief::so3::hat;
 use crate::belief::{PoseGaussian, left_perturbed};
+use crate::geometry::mesh::Mesh;
 use nalgebra::{
     Isometry3, Matrix3, Matrix6, Point3, Translation3, UnitQuaternion, Vector3, Vector6,
 };
@@ -102,6 +103,33 @@ fn nearest_face(q: &Vector3<f64>, half: &Vector3<f64>) -> (f64, Vector3<f64>) {
     (best.0, best.1)
 }
 
+/// A solid a cloud registers to: the signed distance of a point (part
+/// frame) to its surface, and the outward direction along which that
+/// distance grows (the nearest face's normal).
+pub trait Surface: Sync {
+    /// `(signed distance, outward normal)` of `q` in the part's frame.
+    fn signed_distance(&self, q: &Vector3<f64>) -> (f64, Vector3<f64>);
+}
+
+/// A box of these half-sides, centred on its frame: the distance to the
+/// plane of its nearest face, in closed form.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BoxSurface(pub Vector3<f64>);
+
+impl Surface for BoxSurface {
+    fn signed_distance(&self, q: &Vector3<f64>) -> (f64, Vector3<f64>) {
+        nearest_face(q, &self.0)
+    }
+}
+
+/// A closed mesh: the distance to its nearest face, edge or corner through
+/// parry's BVH.
+impl Surface for Mesh {
+    fn signed_distance(&self, q: &Vector3<f64>) -> (f64, Vector3<f64>) {
+        Mesh::signed_distance(self, q)
+    }
+}
+
 fn perturb(pose: &Isometry3<f64>, delta: &Vector6<f64>) -> Isometry3<f64> {
     left_perturbed(
         pose,
@@ -135,6 +163,17 @@ pub fn register(
     half: &Vector3<f64>,
     start: &Isometry3<f64>,
 ) -> Result<Registration, RegistrationError> {
+    register_to(points, &BoxSurface(*half), start)
+}
+
+/// Registers any [`Surface`] (a box, a mesh) to `points` (camera frame)
+/// from `start`: point-to-plane Gauss–Newton on the nearest faces, Huber
+/// weights, one trimmed round.
+pub fn register_to(
+    points: &[Point3<f64>],
+    half: &dyn Surface,
+    start: &Isometry3<f64>,
+) -> Result<Registration, RegistrationError> {
     if points.len() < 12 {
         return Err(RegistrationError::TooFewPoints(points.len()));
     }
@@ -162,12 +201,12 @@ pub fn register(
 /// fit's second round only beyond 3 robust σ of the first (m).
 const TRIM_FLOOR: f64 = 1e-3;
 
-fn distances(points: &[Point3<f64>], half: &Vector3<f64>, pose: &Isometry3<f64>) -> Vec<f64> {
+fn distances(points: &[Point3<f64>], half: &dyn Surface, pose: &Isometry3<f64>) -> Vec<f64> {
     let inverse = pose.rotation.inverse();
     points
         .iter()
         .map(|p| {
-            nearest_face(&(inverse * (p.coords - pose.translation.vector)), half)
+            half.signed_distance(&(inverse * (p.coords - pose.translation.vector)))
                 .0
                 .abs()
         })
@@ -183,7 +222,7 @@ fn median(values: &[f64]) -> f64 {
 /// Gauss–Newton from `start` on all `points`.
 fn gauss_newton(
     points: &[Point3<f64>],
-    half: &Vector3<f64>,
+    half: &dyn Surface,
     start: &Isometry3<f64>,
 ) -> Result<Registration, RegistrationError> {
     let mut pose = *start;
@@ -195,7 +234,7 @@ fn gauss_newton(
         for p in points {
             let rel = p.coords - pose.translation.vector;
             let q = r_t * rel;
-            let (d, n) = nearest_face(&q, half);
+            let (d, n) = half.signed_distance(&q);
             // dq/dω = Rᵀ [p − t]x, dq/dv = −Rᵀ.
             let dq_dw = r_t * hat(&rel);
             let mut j = Vector6::zeros();
@@ -287,7 +326,11 @@ pub fn register_without_prior(
         };
         let start = Isometry3::from_parts(Translation3::from(centre), rotation);
         if let Ok(fit) = register(points, half, &start) {
-            let score = median(&distances(points, half, &fit.camera_from_part));
+            let score = median(&distances(
+                points,
+                &BoxSurface(*half),
+                &fit.camera_from_part,
+            ));
             let turn = fit.camera_from_part.rotation.angle_to(reference);
             let better = match &best {
                 None => true,
@@ -333,6 +376,18 @@ pub fn uncertainty<R: Rng + ?Sized>(
     samples: usize,
     rng: &mut R,
 ) -> Result<PoseGaussian, RegistrationError> {
+    uncertainty_to(points, &BoxSurface(*half), estimate, camera, samples, rng)
+}
+
+/// [`uncertainty`] for any [`Surface`] (a box, a mesh).
+pub fn uncertainty_to<R: Rng + ?Sized>(
+    points: &[Point3<f64>],
+    half: &dyn Surface,
+    estimate: &Isometry3<f64>,
+    camera: &CameraModel,
+    samples: usize,
+    rng: &mut R,
+) -> Result<PoseGaussian, RegistrationError> {
     let samples = samples.max(2);
     let (mut cov_rot, mut cov_trans) = (Matrix3::zeros(), Matrix3::zeros());
     let mut used = 0usize;
@@ -360,7 +415,7 @@ pub fn uncertainty<R: Rng + ?Sized>(
                 )
             })
             .collect();
-        let Ok(fit) = register(&cloud, half, estimate) else {
+        let Ok(fit) = register_to(&cloud, half, estimate) else {
             continue;
         };
         let (r, t) = left_perturbation(estimate, &fit.camera_from_part);

@@ -38,7 +38,7 @@ use crate::belief::{CorrelatedPose, FitConfig, PoseGaussian};
 use crate::cell::{
     CancelToken, Cell, CellDescription, CellError, FeatureGeometry, FeatureShape, PartGeometry,
 };
-use crate::check::{FeatureKind, StepKind, Task};
+use crate::check::{FeatureKind, PartShape, StepKind, Task};
 use crate::diagnostic::Diagnostic;
 use crate::record::StepDetails;
 use rand::SeedableRng;
@@ -148,19 +148,43 @@ pub fn unavailable_reason(kind: &StepKind) -> Option<&'static str> {
 
 /// Before anything moves: a diagnostic for each step this build cannot run.
 pub fn preflight(task: &Task) -> Vec<Diagnostic> {
-    task.steps
-        .iter()
-        .filter_map(|step| {
-            unavailable_reason(&step.kind).map(|what| {
+    let mut diagnostics = Vec::new();
+    for step in &task.steps {
+        if let Some(what) = unavailable_reason(&step.kind) {
+            diagnostics.push(
                 Diagnostic::error(
                     "sigmatask::exec::not_available",
                     format!("`{}` is not available in this build", step.verb()),
                 )
                 .with_label(step.span, format!("needs {what}"))
-                .with_help("this step's estimator has not landed yet; `sigmatask check` still checks the task")
-            })
-        })
-        .collect()
+                .with_help("this step's estimator has not landed yet; `sigmatask check` still checks the task"),
+            );
+        }
+        let meshes: Vec<&str> = step
+            .kind
+            .parts()
+            .into_iter()
+            .filter(|&p| matches!(task.parts[p].shape, PartShape::Mesh(_)))
+            .map(|p| task.parts[p].name.as_str())
+            .collect();
+        if !meshes.is_empty() {
+            diagnostics.push(
+                Diagnostic::error(
+                    "sigmatask::exec::not_available",
+                    format!(
+                        "`{}` of a mesh part is not available in this build",
+                        step.verb()
+                    ),
+                )
+                .with_label(
+                    step.span,
+                    format!("`{}` is a mesh", meshes.join("` and `")),
+                )
+                .with_help("the estimators and the simulated cell run box parts so far; `sigmatask check` proves the mesh, its holes and its pins' seats"),
+            );
+        }
+    }
+    diagnostics
 }
 
 /// The geometry a cell needs of the task's parts.

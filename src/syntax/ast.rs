@@ -152,11 +152,14 @@ pub enum Surface {
 pub struct PartDecl {
     /// The part's name.
     pub name: Ident,
-    /// The shape's name (`box`).
+    /// The shape's name (`box`, `mesh`).
     pub shape: Ident,
-    /// The shape's arguments.
-    pub shape_args: Vec<Quantity>,
-    /// The span of `box(…)`.
+    /// The shape's positional arguments: quantities (`box`'s sides) and
+    /// strings (`mesh`'s path), in order.
+    pub shape_args: Vec<Value>,
+    /// The shape's `key=value` arguments (`unit=mm`).
+    pub shape_options: Vec<OptionArg>,
+    /// The span of `box(…)` or `mesh(…)`.
     pub shape_span: Span,
     /// The span of `fixed`, when present.
     pub fixed: Option<Span>,

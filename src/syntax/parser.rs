@@ -541,6 +541,7 @@ impl Converter {
                     name,
                     shape: fallback.clone(),
                     shape_args: Vec::new(),
+                    shape_options: Vec::new(),
                     shape_span: span,
                     fixed: None,
                     features: Vec::new(),
@@ -552,7 +553,14 @@ impl Converter {
                             for piece in inner.into_inner() {
                                 match piece.as_rule() {
                                     Rule::ident => part.shape = self.ident(piece),
-                                    Rule::quantity => part.shape_args.push(self.quantity(piece)),
+                                    Rule::quantity => {
+                                        part.shape_args.push(Value::Quantity(self.quantity(piece)))
+                                    }
+                                    Rule::string => {
+                                        let (text, span) = self.string(piece);
+                                        part.shape_args.push(Value::Text { text, span });
+                                    }
+                                    Rule::option => part.shape_options.push(self.option(piece)),
                                     _ => {}
                                 }
                             }

@@ -91,7 +91,7 @@ impl Checker<'_> {
             );
             return;
         }
-        let size = self.shape(decl);
+        let shape = self.shape(decl);
         let mut features: Vec<Feature> = Vec::new();
         for feature in &decl.features {
             if let Some(first) = features.iter().find(|f| f.name == feature.name.name) {
@@ -110,65 +110,89 @@ impl Checker<'_> {
                 );
                 continue;
             }
-            if let Some(f) = self.feature(feature, size) {
+            if let Some(f) = self.feature(feature, shape.as_ref().map(|(s, _)| s)) {
                 features.push(f);
             }
         }
         let id = self.parts.len();
         self.part_names.insert(decl.name.name.clone(), id);
+        let (shape, mesh_file) = shape.unwrap_or((PartShape::Box(Vector3::zeros()), None));
         self.parts.push(Part {
             name: decl.name.name.clone(),
-            size: size.unwrap_or_else(Vector3::zeros),
+            size: shape.extent(),
+            shape,
+            mesh_file,
             fixed: decl.fixed.is_some(),
             features,
             span: Span::new(span.start, decl.shape_span.end),
         });
     }
 
-    pub(super) fn shape(&mut self, decl: &ast::PartDecl) -> Option<Vector3<f64>> {
-        if decl.shape.name != "box" {
-            self.push(
-                Diagnostic::error(
+    /// The part's solid and, for a mesh, its file as written.
+    pub(super) fn shape(&mut self, decl: &ast::PartDecl) -> Option<(PartShape, Option<String>)> {
+        match decl.shape.name.as_str() {
+            "box" => self
+                .box_shape(decl)
+                .map(|size| (PartShape::Box(size), None)),
+            "mesh" => self
+                .mesh_shape(decl)
+                .map(|(shape, path)| (shape, Some(path))),
+            _ => {
+                let mut d = Diagnostic::error(
                     codes::unknown_shape,
                     format!("unknown shape `{}`", decl.shape.name),
                 )
-                .with_label(decl.shape.span, "not a shape")
-                .with_help("parts are boxes: `box(X, Y, Z)` with the three side lengths"),
-            );
-            return None;
+                .with_label(decl.shape.span, "not a shape");
+                d = match crate::suggest::closest(&decl.shape.name, &["box", "mesh"]) {
+                    Some(best) => d.with_help(format!("did you mean `{best}`? A part is `box(X, Y, Z)` with its three sides, or `mesh(\"PATH\", unit=mm)` from an STL file")),
+                    None => d.with_help("a part is `box(X, Y, Z)` with its three sides, or `mesh(\"PATH\", unit=mm)` from an STL file"),
+                };
+                self.push(d);
+                None
+            }
         }
-        if decl.shape_args.len() != 3 {
+    }
+
+    fn box_shape(&mut self, decl: &ast::PartDecl) -> Option<Vector3<f64>> {
+        let before = self.diagnostics.len();
+        options::read(&decl.shape_options, &[], "`box`", &mut self.diagnostics);
+        let quantities: Vec<&ast::Quantity> = decl
+            .shape_args
+            .iter()
+            .filter_map(|a| match a {
+                ast::Value::Quantity(q) => Some(q),
+                _ => None,
+            })
+            .collect();
+        if decl.shape_args.len() != 3 || quantities.len() != 3 {
             self.push(
                 Diagnostic::error(
                     codes::shape_arguments,
-                    format!(
-                        "`box` takes 3 side lengths, found {}",
-                        decl.shape_args.len()
-                    ),
+                    if quantities.len() == decl.shape_args.len() {
+                        format!("`box` takes 3 side lengths, found {}", decl.shape_args.len())
+                    } else {
+                        "`box` takes 3 side lengths, not a path".to_string()
+                    },
                 )
                 .with_label(decl.shape_span, "here")
-                .with_help("write `box(20 mm, 50 mm, 110 mm)`: x, y, z sides"),
+                .with_help("write `box(20 mm, 50 mm, 110 mm)`: x, y, z sides; a part from an STL file is `mesh(\"PATH\", unit=mm)`"),
             );
             return None;
         }
         let mut size = Vector3::zeros();
-        let mut ok = true;
-        for (i, arg) in decl.shape_args.iter().enumerate() {
+        for (i, arg) in quantities.iter().enumerate() {
             match units::positive_si(arg, Dimension::Length, "a box side") {
                 Ok(v) => size[i] = v,
-                Err(d) => {
-                    self.push(d);
-                    ok = false;
-                }
+                Err(d) => self.push(d),
             }
         }
-        ok.then_some(size)
+        (self.diagnostics.len() == before).then_some(size)
     }
 
     pub(super) fn feature(
         &mut self,
         decl: &ast::FeatureDecl,
-        size: Option<Vector3<f64>>,
+        shape: Option<&PartShape>,
     ) -> Option<Feature> {
         let (kind, length_key) = match decl.kind {
             AstFeatureKind::Pin => (FeatureKind::Pin, "length"),
@@ -218,22 +242,33 @@ impl Checker<'_> {
             );
         }
         let position = self.position(&decl.at);
-        if let (Some(position), Some(size)) = (position, size) {
-            let half = size / 2.0;
-            let tolerance = 1e-9;
-            if (0..3).any(|i| position[i].abs() > half[i] + tolerance) {
-                self.push(
-                    Diagnostic::error(
-                        codes::feature_outside_part,
-                        format!("{noun} `{}` lies outside its part", decl.name.name),
-                    )
-                    .with_label(decl.at.span, "outside the box")
-                    .with_help(format!(
-                        "positions are from the box's centre: each coordinate within ±({:.4}, {:.4}, {:.4}) m",
-                        half.x, half.y, half.z
-                    )),
-                );
+        let mut outward = position.map(|p| if p.z >= 0.0 { 1.0 } else { -1.0 });
+        match (position, shape) {
+            (Some(position), Some(PartShape::Box(size))) => {
+                let half = size / 2.0;
+                let tolerance = 1e-9;
+                if (0..3).any(|i| position[i].abs() > half[i] + tolerance) {
+                    self.push(
+                        Diagnostic::error(
+                            codes::feature_outside_part,
+                            format!("{noun} `{}` lies outside its part", decl.name.name),
+                        )
+                        .with_label(decl.at.span, "outside the box")
+                        .with_help(format!(
+                            "positions are from the box's centre: each coordinate within ±({:.4}, {:.4}, {:.4}) m",
+                            half.x, half.y, half.z
+                        )),
+                    );
+                }
             }
+            (Some(position), Some(PartShape::Mesh(mesh))) if self.diagnostics.len() == before => {
+                if let (Some(radius), Some(length)) =
+                    (options.number("radius"), options.number(length_key))
+                {
+                    outward = self.feature_on_mesh(mesh, decl, &position, radius, length);
+                }
+            }
+            _ => {}
         }
         if self.diagnostics.len() != before {
             return None;
@@ -242,6 +277,7 @@ impl Checker<'_> {
             name: decl.name.name.clone(),
             kind,
             position_in_part: position?,
+            outward: outward?,
             radius: options.number("radius")?,
             length: options.number(length_key)?,
             span: decl.span,

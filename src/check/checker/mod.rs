@@ -6,6 +6,7 @@
 mod declarations;
 mod expectations;
 mod flow;
+mod meshes;
 mod steps;
 
 use flow::{Belief, Flow};
@@ -31,6 +32,7 @@ struct Checker<'a> {
     source: &'a str,
     lines: crate::span::Lines,
     facts: &'a CellFacts,
+    files: &'a super::Files,
     diagnostics: Vec<Diagnostic>,
     parts: Vec<Part>,
     part_names: HashMap<String, PartId>,
@@ -46,11 +48,17 @@ struct Checker<'a> {
     broken: &'a [ast::BrokenStatement],
 }
 
-pub(super) fn check(file: &ast::TaskFile, source: &str, facts: &CellFacts) -> Checked {
+pub(super) fn check(
+    file: &ast::TaskFile,
+    source: &str,
+    facts: &CellFacts,
+    files: &super::Files,
+) -> Checked {
     let mut checker = Checker {
         source,
         lines: crate::span::Lines::new(source),
         facts,
+        files,
         diagnostics: Vec::new(),
         parts: Vec::new(),
         part_names: HashMap::new(),

@@ -252,22 +252,32 @@ impl Checker<'_> {
             }
             None => {}
         }
-        let size = self.parts[id].size;
-        let narrowest = size.x.min(size.y);
+        // The narrowest width of the part's footprint at any height: the
+        // box's shorter side, a mesh's narrowest section.
+        let shape = &self.parts[id].shape;
+        let (lo, hi) = shape.bounds();
+        let narrowest = (0..=40)
+            .filter_map(|k| {
+                shape.narrowest_width(lo.z + (hi.z - lo.z) * (0.0125 + 0.975 * f64::from(k) / 40.0))
+            })
+            .fold(f64::INFINITY, f64::min);
         if narrowest > self.facts.gripper_max_opening {
             let part_span = self.parts[id].span;
             self.push(
                 Diagnostic::error(
                     codes::too_wide_for_gripper,
                     format!(
-                        "`{}` is wider than the gripper opens on every horizontal side",
+                        "`{}` is wider than the gripper opens, at every height and on every side",
                         part.name
                     ),
                 )
                 .with_label(part.span, "cannot be grasped")
                 .with_label(
                     part_span,
-                    format!("its narrowest horizontal side is {:.1} mm", narrowest * 1e3),
+                    format!(
+                        "its narrowest horizontal width is {:.1} mm",
+                        narrowest * 1e3
+                    ),
                 )
                 .with_help(format!(
                     "the gripper of {} opens to {:.1} mm",
