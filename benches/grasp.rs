@@ -1,4 +1,5 @@
-//! Benchmarks of the grasp filter (divan). Run: `cargo bench --bench grasp`.
+//! Benchmarks of the grasp filter (divan), on the box and on a hexagonal
+//! footprint. Run: `cargo bench --bench grasp`.
 //! `one_core` pins rayon to one thread (the issue's target: 10 000
 //! particles in ≤ 20 ms on one core); `all_cores` uses every core.
 
@@ -43,4 +44,24 @@ fn one_core(bencher: Bencher, n: usize) {
 fn all_cores(bencher: Bencher, n: usize) {
     let particles = prior(n);
     bencher.bench(|| update(black_box(&particles), &model(), 0.01996, 0.5e-3, 3));
+}
+
+/// A hexagonal footprint 40 mm across flats (issue #19's part), through
+/// the polygon model: 10 000 particles on one core.
+#[divan::bench(args = [10_000])]
+fn one_core_hexagon(bencher: Bencher, n: usize) {
+    let r = 0.020 / (std::f64::consts::PI / 6.0).cos();
+    let hexagon: Vec<nalgebra::Vector2<f64>> = (0..6)
+        .map(|k| {
+            let a = std::f64::consts::PI / 3.0 * k as f64;
+            nalgebra::Vector2::new(r * a.cos(), r * a.sin())
+        })
+        .collect();
+    let model = SqueezeModel::polygon(&hexagon, 0.02, 0.8).expect("convex");
+    let particles = prior(n);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .expect("pool");
+    bencher.bench(|| pool.install(|| update(black_box(&particles), &model, 0.03996, 0.5e-3, 3)));
 }

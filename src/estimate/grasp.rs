@@ -1,6 +1,9 @@
-//! The planar grasp: two parallel jaws close on a box standing on the
+//! The planar grasp: two parallel jaws close on a part standing on the
 //! table, push and turn it, and stop on it; the finger width they read
-//! tells which way it ended up.
+//! tells which way it ended up. The footprint is a box's rectangle or any
+//! convex polygon (a mesh's section at the pads' height): corners, edges,
+//! the yaws where an edge lies flat and the width function all come from
+//! its outline.
 //!
 //! Everything here is in the **gripper frame** projected on the table: `x`
 //! is the closing direction, the pads' faces sit at `x = ±d` and span
@@ -126,14 +129,22 @@ pub struct Squeeze {
     pub kind: SqueezeKind,
 }
 
-/// Two parallel jaws closing on a box `2·half_x × 2·half_y` standing on the
-/// table, in the gripper frame.
+/// Two parallel jaws closing on a convex footprint standing on the table
+/// (a box's rectangle, a mesh's section), in the gripper frame.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct SqueezeModel {
-    /// Half the box's side along its own x (m).
-    pub half_x: f64,
-    /// Half the box's side along its own y (m).
-    pub half_y: f64,
+    /// The footprint's corners, counter-clockwise, around its centre of
+    /// area (m, the part's own planar frame).
+    outline: Vec<Vector2<f64>>,
+    /// The angles of yaw (mod π) at which one of its edges lies flat on
+    /// the pads, ascending in `[0, π)`.
+    flat: Vec<f64>,
+    /// `(first, step)` when those angles are evenly spaced (a box every
+    /// 90°, a regular hexagon every 60°).
+    flat_every: Option<(f64, f64)>,
+    /// The limit surface's radius `c` (m): the mean distance of the
+    /// footprint's points from its centre.
+    friction_radius: f64,
     /// Half the width of a pad face along the jaws (m).
     pub pad_half_width: f64,
     /// Friction between pads and box.
@@ -178,107 +189,315 @@ fn cross(a: &Vector2<f64>, b: &Vector2<f64>) -> f64 {
     a.x * b.y - a.y * b.x
 }
 
+/// A place a pad can touch: how far out it reaches, the point, and the
+/// corner it is or the edge it lies on.
+type Candidate = (f64, Vector2<f64>, Option<usize>, Option<usize>);
+
+/// The contact of the pad on `side` with a footprint whose corners are
+/// `corners` (gripper frame, counter-clockwise); `store` holds at least
+/// `corners.len() + 4` candidates.
+#[inline(always)]
+fn contact_among(
+    corners: &[Vector2<f64>],
+    store: &mut [Candidate],
+    side: f64,
+    p: f64,
+) -> Option<Contact> {
+    let n = corners.len();
+    // Candidates: corners inside the span, and where edges cross its
+    // borders; the pad touches the one farthest out.
+    let mut count = 0;
+    for (i, &c) in corners.iter().enumerate() {
+        if c.y.abs() <= p {
+            store[count] = (side * c.x, c, Some(i), None);
+            count += 1;
+        }
+    }
+    for i in 0..n {
+        let (a, b) = (corners[i], corners[if i + 1 == n { 0 } else { i + 1 }]);
+        for border in [-p, p] {
+            if (a.y - border) * (b.y - border) < 0.0 && count < store.len() {
+                let t = (border - a.y) / (b.y - a.y);
+                let point = a + (b - a) * t;
+                store[count] = (side * point.x, point, None, Some(i));
+                count += 1;
+            }
+        }
+    }
+    let candidates = &store[..count];
+    let reach = candidates
+        .iter()
+        .map(|c| c.0)
+        .fold(f64::NEG_INFINITY, f64::max);
+    if !reach.is_finite() {
+        return None;
+    }
+    let mut ties = candidates.iter().filter(|c| c.0 >= reach - FACE_TOLERANCE);
+    let &(_, first_point, first_corner, first_edge) = ties.next()?;
+    let (lo, hi) = ties.fold((first_point.y, first_point.y), |acc, c| {
+        (acc.0.min(c.1.y), acc.1.max(c.1.y))
+    });
+    let first = Some((first_point, first_corner, first_edge));
+    let (point, corner, edge) = first?;
+    let push = Vector2::new(-side, 0.0);
+    if hi - lo > FACE_TOLERANCE {
+        // A face flat on the pad: the centre of the touching stretch.
+        return Some(Contact {
+            point: Vector2::new(point.x, (lo + hi) / 2.0),
+            normal: push,
+            corner: None,
+            reach,
+        });
+    }
+    let normal = match (corner, edge) {
+        (Some(_), _) => push,
+        (None, Some(i)) => {
+            // The face's inward normal (corners are counter-clockwise).
+            let d = corners[(i + 1) % n] - corners[i];
+            Vector2::new(-d.y, d.x).normalize()
+        }
+        (None, None) => push,
+    };
+    Some(Contact {
+        point,
+        normal,
+        corner,
+        reach,
+    })
+}
+
+/// A polygon's area and centre of area.
+fn area_and_centre(outline: &[Vector2<f64>]) -> (f64, Vector2<f64>) {
+    let n = outline.len();
+    let (mut area, mut moment) = (0.0, Vector2::zeros());
+    for i in 0..n {
+        let (a, b) = (outline[i], outline[(i + 1) % n]);
+        let w = cross(&a, &b) / 2.0;
+        area += w;
+        moment += (a + b) * (w / 3.0);
+    }
+    (area, if area != 0.0 { moment / area } else { moment })
+}
+
+fn extent(outline: &[Vector2<f64>]) -> f64 {
+    outline.iter().map(|v| v.norm()).fold(0.0, f64::max)
+}
+
+/// The mean distance of a convex polygon's points from the origin (its
+/// centre), by the midpoint rule on each fan triangle split 32 × 32.
+fn mean_distance(outline: &[Vector2<f64>]) -> f64 {
+    let n = outline.len();
+    let k = 32;
+    let (mut total, mut area) = (0.0, 0.0);
+    for i in 0..n {
+        let (a, b) = (outline[i], outline[(i + 1) % n]);
+        // The triangle (0, a, b) in barycentric cells of equal area.
+        let cell = cross(&a, &b) / 2.0 / (k * k) as f64;
+        for u in 0..k {
+            for v in 0..k - u {
+                for (du, dv) in [(1.0 / 3.0, 1.0 / 3.0), (2.0 / 3.0, 2.0 / 3.0)] {
+                    if u + v == k - 1 && du > 0.5 {
+                        continue; // the upper triangles stop one row short
+                    }
+                    let (s, t) = ((u as f64 + du) / k as f64, (v as f64 + dv) / k as f64);
+                    total += (a * s + b * t).norm() * cell;
+                    area += cell;
+                }
+            }
+        }
+    }
+    total / area
+}
+
 impl SqueezeModel {
     /// A box of full sides `size_x × size_y` between pads `pad_width` wide
     /// with friction `pad_friction`, default noise and a 0.04 mm
     /// penetration (the sim cell at 30 N).
     pub fn new(size_x: f64, size_y: f64, pad_width: f64, pad_friction: f64) -> SqueezeModel {
-        SqueezeModel {
-            half_x: size_x / 2.0,
-            half_y: size_y / 2.0,
-            pad_half_width: pad_width / 2.0,
-            pad_friction,
-            penetration: 0.04e-3,
-            noise: SqueezeNoise::default(),
-        }
-    }
-
-    fn body_corners(&self) -> [Vector2<f64>; 4] {
-        let (a, b) = (self.half_x, self.half_y);
-        // Counter-clockwise.
-        [
+        let (a, b) = (size_x / 2.0, size_y / 2.0);
+        let outline = vec![
             Vector2::new(a, b),
             Vector2::new(-a, b),
             Vector2::new(-a, -b),
             Vector2::new(a, -b),
-        ]
+        ];
+        let mut model = Self::polygon(&outline, pad_width, pad_friction)
+            .expect("a rectangle of positive sides is a convex polygon");
+        model.friction_radius = friction_radius(a, b);
+        model
     }
 
-    fn corners(&self, s: &Vector3<f64>) -> [Vector2<f64>; 4] {
-        let r = rotation(s.z);
-        let c = s.xy();
-        self.body_corners().map(|b| c + r * b)
+    /// A convex footprint (counter-clockwise corners around its centre of
+    /// area, in the part's planar frame) between pads `pad_width` wide with
+    /// friction `pad_friction`; `None` unless it is a convex polygon of
+    /// positive area centred on its centre of area.
+    ///
+    /// ```
+    /// use nalgebra::{Vector2, Vector3};
+    /// use sigmatask::estimate::grasp::{SqueezeKind, SqueezeModel};
+    /// // A hexagon 40 mm across flats: three ways to hold it, 60° apart.
+    /// let r = 0.020 / 30f64.to_radians().cos();
+    /// let hexagon: Vec<_> = (0..6).map(|k| {
+    ///     let a = (60.0 * k as f64).to_radians();
+    ///     Vector2::new(r * a.cos(), r * a.sin())
+    /// }).collect();
+    /// // Slippery pads turn it from 20° (a corner near each pad) to 30°,
+    /// // a flat on each pad.
+    /// let model = SqueezeModel::polygon(&hexagon, 0.02, 0.3).unwrap();
+    /// let end = model.squeeze(&Vector3::new(0.002, 0.0, 20f64.to_radians()));
+    /// assert_eq!(end.kind, SqueezeKind::Aligned);
+    /// assert!((end.state.z - 30f64.to_radians()).abs() < 1e-9);
+    /// assert!((end.width - (0.040 - 0.04e-3)).abs() < 1e-9);
+    /// // At μ = 0.8 the line between the two corners lies inside both
+    /// // friction cones: it jams where it is.
+    /// let sticky = SqueezeModel::polygon(&hexagon, 0.02, 0.8).unwrap();
+    /// let end = sticky.squeeze(&Vector3::new(0.002, 0.0, 20f64.to_radians()));
+    /// assert_eq!(end.kind, SqueezeKind::Jammed);
+    /// ```
+    pub fn polygon(
+        outline: &[Vector2<f64>],
+        pad_width: f64,
+        pad_friction: f64,
+    ) -> Option<SqueezeModel> {
+        let n = outline.len();
+        if n < 3 || outline.iter().any(|v| !v.iter().all(|c| c.is_finite())) {
+            return None;
+        }
+        // Convex and counter-clockwise: every turn to the left.
+        let convex = (0..n).all(|i| {
+            let (a, b, c) = (outline[i], outline[(i + 1) % n], outline[(i + 2) % n]);
+            cross(&(b - a), &(c - b)) > 0.0
+        });
+        let (area, centre) = area_and_centre(outline);
+        if !convex || area <= 0.0 || centre.norm() > 1e-9 * extent(outline).max(1e-9) + 1e-12 {
+            return None;
+        }
+        let mut flat: Vec<f64> = (0..n)
+            .map(|i| {
+                let e = outline[(i + 1) % n] - outline[i];
+                (std::f64::consts::FRAC_PI_2 - e.y.atan2(e.x)).rem_euclid(std::f64::consts::PI)
+            })
+            .map(|f| {
+                if f >= std::f64::consts::PI - 1e-15 {
+                    0.0
+                } else {
+                    f
+                }
+            })
+            .collect();
+        flat.sort_by(f64::total_cmp);
+        flat.dedup_by(|a, b| (*a - *b).abs() < 1e-12);
+        let step = std::f64::consts::PI / flat.len() as f64;
+        let flat_every = flat
+            .iter()
+            .enumerate()
+            .all(|(k, f)| (f - flat[0] - k as f64 * step).abs() < 1e-9)
+            .then_some((flat[0], step));
+        Some(SqueezeModel {
+            outline: outline.to_vec(),
+            flat,
+            flat_every,
+            friction_radius: mean_distance(outline),
+            pad_half_width: pad_width / 2.0,
+            pad_friction,
+            penetration: 0.04e-3,
+            noise: SqueezeNoise::default(),
+        })
+    }
+
+    /// The footprint's corners, counter-clockwise, around its centre.
+    pub fn outline(&self) -> &[Vector2<f64>] {
+        &self.outline
+    }
+
+    /// The limit surface's radius `c` (m).
+    pub fn friction_radius(&self) -> f64 {
+        self.friction_radius
+    }
+
+    /// The width of the footprint along the jaws' closing direction at yaw
+    /// `theta`.
+    fn width_at(&self, theta: f64) -> f64 {
+        self.width_turned(&rotation(theta))
+    }
+
+    /// The width along the closing direction of the footprint turned by `r`.
+    fn width_turned(&self, r: &Matrix2<f64>) -> f64 {
+        let (lo, hi) = self
+            .outline
+            .iter()
+            .map(|v| (r * v).x)
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), x| {
+                (lo.min(x), hi.max(x))
+            });
+        hi - lo
+    }
+
+    /// The next yaw past `z` (in the direction of `sign`) at which an edge
+    /// lies flat on the pads.
+    fn next_flat(&self, z: f64, sign: f64) -> f64 {
+        if let Some((first, step)) = self.flat_every {
+            let at = (z - first) / step;
+            return first
+                + if sign > 0.0 {
+                    (at + 1e-12).floor() * step + step
+                } else {
+                    (at - 1e-12).ceil() * step - step
+                };
+        }
+        let pi = std::f64::consts::PI;
+        let tolerance = 1e-12 * std::f64::consts::FRAC_PI_2;
+        self.flat
+            .iter()
+            .map(|&f| {
+                if sign > 0.0 {
+                    f + (((z + tolerance - f) / pi).floor() + 1.0) * pi
+                } else {
+                    f + (((z - tolerance - f) / pi).ceil() - 1.0) * pi
+                }
+            })
+            .fold(
+                if sign > 0.0 {
+                    f64::INFINITY
+                } else {
+                    f64::NEG_INFINITY
+                },
+                |best, c| if sign > 0.0 { best.min(c) } else { best.max(c) },
+            )
     }
 
     /// The contact of the pad on `side` (+1: at +x, pushing towards −x) with
     /// the box, for a pad face spanning `|y| ≤ p`; `None` when the box does
     /// not reach into the pad's span.
     fn contact(&self, s: &Vector3<f64>, side: f64, p: f64) -> Option<Contact> {
-        let corners = self.corners(s);
-        // Candidates: corners inside the span, and where edges cross its
-        // borders; the pad touches the one farthest out.
-        // At most 4 corners and 8 crossings: no allocation per contact.
-        let mut store = [(0.0, Vector2::zeros(), None, None); 12];
-        let mut count = 0;
-        let mut push_candidate = |c: (f64, Vector2<f64>, Option<usize>, Option<usize>)| {
-            store[count] = c;
-            count += 1;
-        };
-        for (i, c) in corners.iter().enumerate() {
-            if c.y.abs() <= p {
-                push_candidate((side * c.x, *c, Some(i), None));
-            }
+        // The corners where the state puts them: in an array for the common
+        // footprints (a box's 4, a hexagon's 6), so that the search below is
+        // compiled for their count.
+        let (r, centre) = (rotation(s.z), s.xy());
+        let place = |v: &Vector2<f64>| centre + r * v;
+        // A convex footprint offers at most its corners and four crossings
+        // of the span's borders.
+        let empty: Candidate = (0.0, Vector2::zeros(), None, None);
+        match self.outline.len() {
+            4 => contact_among(
+                &std::array::from_fn::<_, 4, _>(|i| place(&self.outline[i])),
+                &mut [empty; 8],
+                side,
+                p,
+            ),
+            6 => contact_among(
+                &std::array::from_fn::<_, 6, _>(|i| place(&self.outline[i])),
+                &mut [empty; 10],
+                side,
+                p,
+            ),
+            n => contact_among(
+                &self.outline.iter().map(place).collect::<Vec<_>>(),
+                &mut vec![empty; n + 4],
+                side,
+                p,
+            ),
         }
-        for i in 0..4 {
-            let (a, b) = (corners[i], corners[(i + 1) % 4]);
-            for border in [-p, p] {
-                if (a.y - border) * (b.y - border) < 0.0 {
-                    let t = (border - a.y) / (b.y - a.y);
-                    let point = a + (b - a) * t;
-                    push_candidate((side * point.x, point, None, Some(i)));
-                }
-            }
-        }
-        let candidates = &store[..count];
-        let reach = candidates
-            .iter()
-            .map(|c| c.0)
-            .fold(f64::NEG_INFINITY, f64::max);
-        if !reach.is_finite() {
-            return None;
-        }
-        let mut ties = candidates.iter().filter(|c| c.0 >= reach - FACE_TOLERANCE);
-        let first = *ties.next()?;
-        let push = Vector2::new(-side, 0.0);
-        let (lo, hi) = ties.fold((first.1.y, first.1.y), |acc, c| {
-            (acc.0.min(c.1.y), acc.1.max(c.1.y))
-        });
-        if hi - lo > FACE_TOLERANCE {
-            // A face flat on the pad: the centre of the touching stretch.
-            let x = first.1.x;
-            return Some(Contact {
-                point: Vector2::new(x, (lo + hi) / 2.0),
-                normal: push,
-                corner: None,
-                reach,
-            });
-        }
-        let (_, point, corner, edge) = first;
-        let normal = match (corner, edge) {
-            (Some(_), _) => push,
-            (None, Some(i)) => {
-                // The face's inward normal (corners are counter-clockwise).
-                let d = corners[(i + 1) % 4] - corners[i];
-                Vector2::new(-d.y, d.x).normalize()
-            }
-            (None, None) => push,
-        };
-        Some(Contact {
-            point,
-            normal,
-            corner,
-            reach,
-        })
     }
 
     /// One quasi-static step: the pad on `side` moves `delta` towards the
@@ -310,15 +529,10 @@ impl SqueezeModel {
         let omega = cross(&r, &force) / c2;
         s.x += force.x * delta;
         // A face that comes flat onto the pad stays there (a line contact
-        // pushes without turning): the turn stops at the next multiple of
-        // 90°.
+        // pushes without turning): the turn stops at the next yaw where an
+        // edge lies flat (every 90° for a box).
         let turn = omega * delta;
-        let quarter = std::f64::consts::FRAC_PI_2;
-        let next_flat = if turn > 0.0 {
-            (s.z / quarter + 1e-12).floor() * quarter + quarter
-        } else {
-            (s.z / quarter - 1e-12).ceil() * quarter - quarter
-        };
+        let next_flat = self.next_flat(s.z, turn.signum());
         s.z = if (s.z + turn - next_flat) * turn.signum() > 0.0 {
             next_flat
         } else {
@@ -335,19 +549,37 @@ impl SqueezeModel {
     }
 
     /// The nearest minimum of the width function in the squeeze's basin:
-    /// `(θ_final, width)`.
+    /// `(θ_final, width)`. The width function of a convex footprint is
+    /// smooth between the yaws where an edge lies flat and kinks upward
+    /// there, so its minima are at those yaws: from `theta`, descend to the
+    /// next one downhill until both sides rise (Goldberg's squeeze
+    /// function; for a box, the basins split at `atan(b/a)`).
     fn settle(&self, theta: f64) -> (f64, f64) {
-        let psi = (self.half_y / self.half_x).atan();
-        let k = (theta / std::f64::consts::PI).round();
-        let r = theta - k * std::f64::consts::PI;
-        if r.abs() < psi {
-            (k * std::f64::consts::PI, 2.0 * self.half_x)
-        } else {
-            (
-                k * std::f64::consts::PI + r.signum() * std::f64::consts::FRAC_PI_2,
-                2.0 * self.half_y,
-            )
+        let h = 1e-7;
+        let (ahead, behind) = (rotation(h), rotation(-h));
+        let mut at = theta;
+        for _ in 0..2 * self.outline.len() + 2 {
+            let r = rotation(at);
+            let (left, here, right) = (
+                self.width_turned(&(r * behind)),
+                self.width_turned(&r),
+                self.width_turned(&(r * ahead)),
+            );
+            if left >= here && right >= here {
+                break;
+            }
+            let sign = if right < left { 1.0 } else { -1.0 };
+            at = self.next_flat(at, sign);
         }
+        // Snap onto the flat yaw nearest (it is one, up to rounding).
+        let pi = std::f64::consts::PI;
+        let snapped = self
+            .flat
+            .iter()
+            .map(|&f| f + ((at - f) / pi).round() * pi)
+            .min_by(|a, b| (a - at).abs().total_cmp(&(b - at).abs()))
+            .unwrap_or(at);
+        (snapped, self.width_at(snapped))
     }
 
     /// The nominal squeeze from planar state `s0`: no noise, the pads'
@@ -426,7 +658,7 @@ impl SqueezeModel {
         else {
             return missed;
         };
-        let c = friction_radius(self.half_x, self.half_y);
+        let c = self.friction_radius;
         let c2 = c * c;
         let mut s = *s0;
         // The nearer pad touches first, at pad offset d; both close at the
@@ -483,7 +715,7 @@ impl SqueezeModel {
                 } else {
                     (left.point, i)
                 };
-                pinned.y - (rotation(theta_final) * self.body_corners()[corner]).y
+                pinned.y - (rotation(theta_final) * self.outline[corner]).y
             }
             _ => s.y,
         };
@@ -682,6 +914,82 @@ mod tests {
         SqueezeModel::new(0.02, 0.05, 0.02, 0.8)
     }
 
+    fn hexagon(across_flats: f64) -> Vec<Vector2<f64>> {
+        let r = across_flats / 2.0 / (std::f64::consts::PI / 6.0).cos();
+        (0..6)
+            .map(|k| {
+                let a = std::f64::consts::PI / 3.0 * k as f64;
+                Vector2::new(r * a.cos(), r * a.sin())
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_polygon_model_is_the_box_model_on_a_rectangle() {
+        let boxed = model();
+        let polygon = SqueezeModel::polygon(boxed.outline(), 0.02, 0.8).unwrap();
+        // The numeric mean distance against the rectangle's closed form.
+        let relative = polygon.friction_radius() / boxed.friction_radius() - 1.0;
+        assert!(relative.abs() < 2e-4, "{relative}");
+        let mut same = polygon.clone();
+        same.friction_radius = boxed.friction_radius;
+        for i in 0..60 {
+            let s0 = Vector3::new(
+                0.004 * ((i * 7 % 11) as f64 / 10.0 - 0.5),
+                0.003 * ((i * 3 % 7) as f64 / 6.0 - 0.5),
+                (-88.0 + 3.0 * i as f64 + 0.21).to_radians(),
+            );
+            let (a, b) = (boxed.squeeze(&s0), same.squeeze(&s0));
+            assert_eq!(a.kind, b.kind, "{s0}");
+            assert!(
+                (a.state - b.state).norm() < 1e-9,
+                "{s0}: {} vs {}",
+                a.state,
+                b.state
+            );
+            assert!((a.width - b.width).abs() < 1e-12);
+        }
+        // Not convex, not counter-clockwise, or off its centre: refused.
+        let mut clockwise = boxed.outline().to_vec();
+        clockwise.reverse();
+        assert!(SqueezeModel::polygon(&clockwise, 0.02, 0.8).is_none());
+        let shifted: Vec<_> = boxed
+            .outline()
+            .iter()
+            .map(|v| v + Vector2::new(0.001, 0.0))
+            .collect();
+        assert!(SqueezeModel::polygon(&shifted, 0.02, 0.8).is_none());
+        let dented = [
+            Vector2::new(0.01, 0.01),
+            Vector2::new(0.0, 0.002),
+            Vector2::new(-0.01, 0.01),
+            Vector2::new(-0.01, -0.01),
+            Vector2::new(0.01, -0.01),
+        ];
+        assert!(SqueezeModel::polygon(&dented, 0.02, 0.8).is_none());
+    }
+
+    #[test]
+    fn a_frictionless_hexagon_turns_to_its_nearest_flat() {
+        let mut m = SqueezeModel::polygon(&hexagon(0.040), 0.02, 0.0).unwrap();
+        m.pad_friction = 0.0;
+        let sixty = std::f64::consts::PI / 3.0;
+        for i in 0..120 {
+            let theta = (-89.0 + 1.5 * i as f64 + 0.37).to_radians();
+            let end = m.squeeze(&Vector3::new(0.002, -0.001, theta));
+            assert_eq!(end.kind, SqueezeKind::Aligned, "{theta}");
+            // Flats every 60° at 30° + k·60°; the basins split at the corners.
+            let expected = ((theta - sixty / 2.0) / sixty).round() * sixty + sixty / 2.0;
+            assert!(
+                (end.state.z - expected).abs() < 1e-9,
+                "{theta}: {}",
+                end.state.z
+            );
+            assert!((end.width - (0.040 - m.penetration)).abs() < 1e-9);
+            assert!(end.state.x.abs() < 1e-12);
+        }
+    }
+
     #[test]
     fn frictionless_jaws_follow_the_squeeze_function() {
         // Goldberg: with no friction the box turns to the nearest minimum
@@ -823,5 +1131,36 @@ mod tests {
                 && yaws.iter().any(|y| (y - std::f64::consts::PI).abs() < 0.01),
             "{yaws:?}"
         );
+    }
+
+    #[test]
+    fn a_hexagon_squeezed_from_any_yaw_keeps_its_three_ways_round() {
+        use crate::belief::PoseGaussian;
+        use nalgebra::Matrix3;
+        // Yaw σ ≈ 100°, slippery pads: every particle ends with a flat on
+        // each pad, at 30°, 90° or 150° (mod 180°), and the 40 mm reading
+        // cannot tell them apart: the posterior keeps all three.
+        let model = SqueezeModel::polygon(&hexagon(0.040), 0.02, 0.3).unwrap();
+        let prior = PoseGaussian::new(
+            Isometry3::new(Vector3::new(0.0, 0.0, -0.03), Vector3::z() * 0.2),
+            Matrix3::from_diagonal(&Vector3::new(1e-6, 1e-6, 3.0)),
+            Matrix3::identity() * 1e-6,
+        )
+        .expect("valid");
+        let particles = prior.sample(4000, &mut StdRng::seed_from_u64(9));
+        let GraspUpdate::Updated(post) = update(&particles, &model, 0.03996, 0.5e-3, 2) else {
+            panic!("consistent");
+        };
+        let sixty = std::f64::consts::PI / 3.0;
+        let weights = post.particles.weights().normalized();
+        let mut mass = [0.0; 3];
+        for (pose, w) in post.particles.poses().iter().zip(&weights) {
+            let yaw = planar_state(pose).z.rem_euclid(std::f64::consts::PI);
+            let k = ((yaw - sixty / 2.0) / sixty).round();
+            // On a flat, within the squeeze's residual spread.
+            assert!((yaw - (sixty / 2.0 + k * sixty)).abs() < 0.02, "{yaw}");
+            mass[(k as usize) % 3] += w;
+        }
+        assert!(mass.iter().all(|m| *m > 0.2), "{mass:?}");
     }
 }
