@@ -209,3 +209,96 @@ fn a_cloud_registers_to_the_mesh_point_to_plane() {
         "{apart}"
     );
 }
+
+#[test]
+fn the_stable_poses_are_the_hull_faces_the_centre_projects_into() {
+    use sigmatask::geometry::stable::stable_poses;
+    let hex = part("hex_bore.stl");
+    let poses = stable_poses(&hex);
+    // Two ends and six sides.
+    assert_eq!(poses.len(), 8, "{poses:?}");
+    let lift = bore_area(0.00225) * 0.020 * 0.020 / hex.volume();
+    let standing = poses
+        .iter()
+        .find(|p| p.down.z < -0.999)
+        .expect("on its bottom");
+    assert!((standing.centroid_height - (0.030 + lift)).abs() < 1e-7);
+    // Standing, the centre projects 20 mm inside every flat.
+    assert!(
+        (standing.margin - 0.020).abs() < 1e-7,
+        "{}",
+        standing.margin
+    );
+    let sides: Vec<_> = poses.iter().filter(|p| p.down.z.abs() < 1e-9).collect();
+    assert_eq!(sides.len(), 6);
+    for side in sides {
+        assert!((side.centroid_height - 0.020).abs() < 1e-7);
+        // Its orientation puts the side face down.
+        let down = side.rotation() * side.down.into_inner();
+        assert!((down + Vector3::z()).norm() < 1e-12);
+    }
+    // A box rests on each of its six faces; the bracket not on the end of
+    // its base leg (8 mm tall, under a centre higher than that).
+    assert_eq!(stable_poses(&part("box_bore.stl")).len(), 6);
+    let bracket = stable_poses(&part("bracket.stl"));
+    assert!(bracket.iter().any(|p| p.down.z < -0.999));
+    assert!(!bracket.iter().any(|p| p.down.x > 0.999), "{bracket:?}");
+}
+
+#[test]
+fn without_a_prior_a_resting_hexagon_registers_in_all_the_ways_it_looks_alike() {
+    use nalgebra::{Isometry3, Translation3, UnitQuaternion};
+    use sigmatask::estimate::camera::register_resting;
+    use sigmatask::geometry::stable::stable_poses;
+    let hex = part("hex_bore.stl");
+    // The camera 0.6 m from the table, tilted 30° from looking straight
+    // down; the prism stands on its bottom, turned 17°.
+    let camera_from_table = Isometry3::from_parts(
+        Translation3::new(0.0, 0.1, 0.6),
+        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 150f64.to_radians()),
+    );
+    let table_from_part = Isometry3::new(
+        Vector3::new(0.01, -0.02, 0.030),
+        Vector3::z() * 17f64.to_radians(),
+    );
+    let truth = camera_from_table * table_from_part;
+    let cloud = render(&hex, &truth, 70);
+    assert!(cloud.len() > 500, "{}", cloud.len());
+    let up = camera_from_table.rotation * Vector3::z();
+    let modes = register_resting(&cloud, &hex, &stable_poses(&hex), &up).expect("fits");
+    // The outer prism's corners: a mode is right when it puts them where
+    // the truth does, whichever corner goes where.
+    let r = 0.020 / (PI / 6.0).cos();
+    let corners: Vec<Vector3<f64>> = (0..12)
+        .map(|k| {
+            let a = PI / 3.0 * (k % 6) as f64;
+            Vector3::new(r * a.cos(), r * a.sin(), if k < 6 { -0.030 } else { 0.030 })
+        })
+        .collect();
+    let matches = |fit: &Isometry3<f64>| {
+        corners.iter().all(|c| {
+            let seen = fit * nalgebra::Point3::from(*c);
+            corners
+                .iter()
+                .any(|t| (truth * nalgebra::Point3::from(*t) - seen).norm() < 0.5e-3)
+        })
+    };
+    assert!(!modes.is_empty());
+    for mode in &modes {
+        assert!(mode.rms < 20e-6, "{}", mode.rms);
+        assert!(
+            matches(&mode.camera_from_part),
+            "a mode off the prism: {}",
+            mode.camera_from_part
+        );
+    }
+    // Six turns 60° apart look alike: each is a mode, and the truth is one
+    // of them. Upside down would fit the sides and top as well, but the
+    // top would have the bore's mouth where the camera sees it solid: not
+    // a mode.
+    assert_eq!(modes.len(), 6);
+    assert!(modes.iter().any(|m| {
+        let apart = truth.inverse() * m.camera_from_part;
+        apart.translation.vector.norm() < 1e-4 && apart.rotation.angle() < 1e-3
+    }));
+}

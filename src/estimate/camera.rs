@@ -345,6 +345,80 @@ pub fn register_without_prior(
         .ok_or(RegistrationError::Degenerate)
 }
 
+/// Registrations of a mesh part resting on the table without a prior, its
+/// ambiguities kept: from each of its stable poses (`poses`, from
+/// [`crate::geometry::stable::stable_poses`]) at twelve yaws 30° apart
+/// about the table's normal `up` (camera frame), centred where the points
+/// are; every distinct fit whose RMS point distance (each point counted at
+/// most 1 mm) is within 0.05 mm of the best is a mode. A symmetric part (a hexagonal prism seen from
+/// above) gives one mode per way it looks the same; a part whose view
+/// tells its pose gives one. Best first.
+pub fn register_resting(
+    points: &[Point3<f64>],
+    mesh: &Mesh,
+    poses: &[crate::geometry::stable::StablePose],
+    up: &Vector3<f64>,
+) -> Result<Vec<Registration>, RegistrationError> {
+    if points.len() < 12 {
+        return Err(RegistrationError::TooFewPoints(points.len()));
+    }
+    let up = up.normalize();
+    let centroid: Vector3<f64> =
+        points.iter().map(|p| p.coords).sum::<Vector3<f64>>() / points.len() as f64;
+    // The table frame in the camera's: z up, x along the view projected.
+    let view = (Vector3::z() - up * up.z)
+        .try_normalize(1e-9)
+        .unwrap_or(Vector3::x());
+    let Some(table) =
+        crate::belief::so3::nearest_rotation(&Matrix3::from_columns(&[view, up.cross(&view), up]))
+    else {
+        return Err(RegistrationError::Degenerate);
+    };
+    let centre_of_mass = mesh.centroid();
+    let mut fits: Vec<(f64, Registration)> = Vec::new();
+    for pose in poses {
+        for k in 0..12 {
+            let yaw = UnitQuaternion::from_axis_angle(
+                &Vector3::z_axis(),
+                k as f64 * std::f64::consts::PI / 6.0,
+            );
+            let rotation = table * yaw * pose.rotation();
+            // The centre of mass behind the visible points, half its height
+            // down.
+            let target = centroid + view * pose.margin * 0.5 - up * pose.centroid_height * 0.5;
+            let start = Isometry3::from_parts(
+                Translation3::from(target - rotation * centre_of_mass),
+                rotation,
+            );
+            if let Ok(fit) = register_to(points, mesh, &start) {
+                // Every point counts, each at most 1 mm: a point the pose
+                // cannot explain (over a bore it puts where the part is
+                // solid) is evidence against it, which a median would hide.
+                let d = distances(points, mesh, &fit.camera_from_part);
+                let score =
+                    (d.iter().map(|x| x.min(1e-3).powi(2)).sum::<f64>() / d.len() as f64).sqrt();
+                fits.push((score, fit));
+            }
+        }
+    }
+    fits.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let best = fits.first().ok_or(RegistrationError::Degenerate)?.0;
+    let mut modes: Vec<Registration> = Vec::new();
+    for (score, fit) in fits {
+        if score > best + 0.05e-3 {
+            break;
+        }
+        let known = modes.iter().any(|m| {
+            let apart = m.camera_from_part.inverse() * fit.camera_from_part;
+            apart.translation.vector.norm() < 1e-3 && apart.rotation.angle() < 1f64.to_radians()
+        });
+        if !known {
+            modes.push(fit);
+        }
+    }
+    Ok(modes)
+}
+
 /// The pose's uncertainty by Monte Carlo: `samples` re-derivations of the
 /// cloud with drawn intrinsics and depth noise, each registered from
 /// `estimate`; the result is centred on `estimate` with the spread of the

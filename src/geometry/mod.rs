@@ -10,6 +10,7 @@
 
 pub mod features;
 pub mod mesh;
+pub mod stable;
 pub mod stl;
 
 use mesh::Mesh;
