@@ -1,6 +1,7 @@
 //! Benchmarks of the simulated cell (divan): a compliant spiral search in
-//! contact, 5 s of cell time. Run: `cargo bench --bench sim`. The ratio of
-//! simulated to wall time is 5 s divided by the reported time.
+//! contact, 5 s of cell time, and building the world for a mesh part. Run:
+//! `cargo bench --bench sim`. The ratio of simulated to wall time is 5 s
+//! divided by the reported time.
 
 use divan::Bencher;
 
@@ -21,4 +22,48 @@ fn spiral_search_in_contact_5_s(bencher: Bencher) {
             let repeated: Vec<_> = path.iter().cycle().take(path.len() * 50).copied().collect();
             search::search(cell.as_mut(), repeated, 5.0, 5.0)
         });
+}
+
+/// The example hexagonal prism with its bore, each facet split in four
+/// `times` times (the same solid, finer), as a part's geometry.
+fn fine_hexagon(times: usize) -> sigmatask::cell::PartGeometry {
+    use sigmatask::geometry::{mesh::Mesh, stl};
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tasks/parts/hex_bore.stl");
+    let mut facets = stl::parse(&std::fs::read(path).expect("the example part")).expect("STL");
+    for _ in 0..times {
+        facets = facets
+            .iter()
+            .flat_map(|[a, b, c]| {
+                let (ab, bc, ca) = ((a + b) / 2.0, (b + c) / 2.0, (c + a) / 2.0);
+                [[*a, ab, ca], [ab, *b, bc], [ca, bc, *c], [ab, bc, ca]]
+            })
+            .collect();
+    }
+    let mesh = Mesh::from_facets(&facets, 1e-3).expect("a solid");
+    let (lo, hi) = mesh.bounds();
+    sigmatask::cell::PartGeometry {
+        name: "hex".into(),
+        size: hi - lo,
+        fixed: false,
+        features: Vec::new(),
+        mesh: Some(std::sync::Arc::new(sigmatask::cell::MeshGeometry {
+            vertices: mesh.vertices().to_vec(),
+            triangles: mesh.triangles().to_vec(),
+        })),
+    }
+}
+
+/// Building the simulated cell's world for one mesh part (278 triangles
+/// split to 4 448 and to 17 792): the table, the hand, the part's exact
+/// triangle mesh collider and its BVH, and the 200 steps (0.4 s of cell
+/// time) that let it settle on the table.
+#[divan::bench(sample_count = 10, args = [2, 3])]
+fn prepare_a_cell_with_a_mesh_part(bencher: Bencher, splits: usize) {
+    let part = fine_hexagon(splits);
+    let description = sigmatask::cell::CellDescription::builtin();
+    bencher.bench_local(|| {
+        let mut cell = sigmatask::cell::open(&description, 1).expect("opens");
+        cell.prepare(std::slice::from_ref(&part)).expect("builds");
+        cell
+    });
 }

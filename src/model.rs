@@ -31,17 +31,55 @@ pub struct FeatureGeometry {
     pub length: f64,
 }
 
-/// The known geometry of a part: a box centred on its frame, z up.
+/// The known geometry of a part: a box centred on its frame, z up, or a
+/// closed triangle mesh in its own frame.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PartGeometry {
     /// The part's name.
     pub name: String,
-    /// Full side lengths along x, y, z (m).
+    /// Full side lengths along x, y, z (m): the box, or the mesh's bounds.
     pub size: Vector3<f64>,
     /// Clamped to the table.
     pub fixed: bool,
     /// Pins and holes.
     pub features: Vec<FeatureGeometry>,
+    /// The surface of a mesh part (its holes are in it); `None` for a box.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mesh: Option<std::sync::Arc<MeshGeometry>>,
+}
+
+impl PartGeometry {
+    /// The solid's axis-aligned bounds (min, max) in the part's frame,
+    /// pins not included: `±size/2` for a box.
+    pub fn bounds(&self) -> (Vector3<f64>, Vector3<f64>) {
+        match &self.mesh {
+            Some(mesh) if !mesh.vertices.is_empty() => mesh.bounds(),
+            _ => (-self.size / 2.0, self.size / 2.0),
+        }
+    }
+}
+
+/// A closed, outward-oriented triangle mesh (m, part frame): counter-
+/// clockwise corners seen from outside.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MeshGeometry {
+    /// The corners.
+    pub vertices: Vec<Vector3<f64>>,
+    /// Three indices into `vertices` per triangle.
+    pub triangles: Vec<[u32; 3]>,
+}
+
+impl MeshGeometry {
+    /// The axis-aligned bounds (min, max) of the corners.
+    pub fn bounds(&self) -> (Vector3<f64>, Vector3<f64>) {
+        let mut lo = Vector3::repeat(f64::INFINITY);
+        let mut hi = Vector3::repeat(f64::NEG_INFINITY);
+        for v in &self.vertices {
+            lo = lo.inf(v);
+            hi = hi.sup(v);
+        }
+        (lo, hi)
+    }
 }
 
 /// A pinhole camera's intrinsic calibration and its uncertainty (σ of each

@@ -35,6 +35,7 @@ fn squeeze_in_sim(yaw: f64, dx: f64, dy: f64) -> (Vector3<f64>, Vector3<f64>, f6
         size: Vector3::new(0.02, 0.05, 0.11),
         fixed: false,
         features: Vec::<FeatureGeometry>::new(),
+        mesh: None,
     };
     let mut cell = sigmatask::cell::open(&description, 1).expect("opens");
     cell.prepare(&[geometry]).expect("prepares");

@@ -216,6 +216,7 @@ fn the_rust_client_locates_and_touches_against_the_python_mock() {
         size: nalgebra::Vector3::new(0.02, 0.05, 0.11),
         fixed: false,
         features: Vec::new(),
+        mesh: None,
     };
     cell.prepare(std::slice::from_ref(&part)).expect("prepared");
     let truth = cell

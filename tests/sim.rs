@@ -13,6 +13,7 @@ fn block(name: &str, fixed: bool) -> PartGeometry {
         size: Vector3::new(0.02, 0.05, 0.11),
         fixed,
         features: Vec::<FeatureGeometry>::new(),
+        mesh: None,
     }
 }
 

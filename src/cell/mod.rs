@@ -29,7 +29,9 @@ pub mod scripted;
 pub mod serve;
 pub mod sim;
 
-pub use crate::model::{FeatureGeometry, FeatureShape, Intrinsics, PartGeometry, Station};
+pub use crate::model::{
+    FeatureGeometry, FeatureShape, Intrinsics, MeshGeometry, PartGeometry, Station,
+};
 pub use description::{CellDescription, CellFile, CellKind, DescriptionError, RemoteDescription};
 
 /// Why a cell could not be opened from its description.

@@ -165,6 +165,57 @@ pub struct WirePart {
     pub fixed: bool,
     /// Pins and holes.
     pub features: Vec<WireFeature>,
+    /// A mesh part's closed surface in its frame; absent for a box.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mesh: Option<WireMesh>,
+}
+
+/// A closed, outward-oriented triangle mesh on the wire.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct WireMesh {
+    /// The corners (m, part frame).
+    pub vertices_m: Points,
+    /// Three indices into the corners per triangle, counter-clockwise seen
+    /// from outside.
+    pub triangles: Vec<[u32; 3]>,
+}
+
+impl Wire for MeshGeometry {
+    type On = WireMesh;
+
+    fn to_wire(&self) -> WireMesh {
+        let corners: Vec<Point3<f64>> = self.vertices.iter().map(|&v| Point3::from(v)).collect();
+        WireMesh {
+            vertices_m: corners.to_wire(),
+            triangles: self.triangles.clone(),
+        }
+    }
+
+    fn from_wire(on: &WireMesh) -> Result<Self, String> {
+        let corners = Vec::<Point3<f64>>::from_wire(&on.vertices_m)
+            .map_err(|e| format!("a mesh's corners: {e}"))?;
+        if on.triangles.len() < 4 {
+            return Err(format!(
+                "a mesh has {} triangles; a closed one has at least 4",
+                on.triangles.len()
+            ));
+        }
+        if let Some(t) = on
+            .triangles
+            .iter()
+            .find(|t| t.iter().any(|&i| i as usize >= corners.len()))
+        {
+            return Err(format!(
+                "a mesh's triangle {t:?} names a corner beyond its {}",
+                corners.len()
+            ));
+        }
+        Ok(MeshGeometry {
+            vertices: corners.into_iter().map(|p| p.coords).collect(),
+            triangles: on.triangles.clone(),
+        })
+    }
 }
 
 impl Wire for PartGeometry {
@@ -189,6 +240,7 @@ impl Wire for PartGeometry {
                     length_m: f.length,
                 })
                 .collect(),
+            mesh: self.mesh.as_ref().map(|m| m.to_wire()),
         }
     }
 
@@ -217,6 +269,13 @@ impl Wire for PartGeometry {
             size: Vector3::from(on.size_m),
             fixed: on.fixed,
             features,
+            mesh: match &on.mesh {
+                Some(mesh) => Some(std::sync::Arc::new(
+                    MeshGeometry::from_wire(mesh)
+                        .map_err(|e| format!("part `{}`: {e}", on.name))?,
+                )),
+                None => None,
+            },
         })
     }
 }
@@ -1404,6 +1463,44 @@ mod tests {
             Vec::<Point3<f64>>::from_wire(&short)
                 .unwrap_err()
                 .contains("24 per point")
+        );
+    }
+
+    #[test]
+    fn a_mesh_part_crosses_the_wire_and_a_box_part_keeps_its_old_form() {
+        let tetrahedron = MeshGeometry {
+            vertices: vec![
+                Vector3::zeros(),
+                Vector3::new(0.01, 0.0, 0.0),
+                Vector3::new(0.0, 0.01, 0.0),
+                Vector3::new(0.0, 0.0, 1.0 / 300.0),
+            ],
+            triangles: vec![[0, 2, 1], [0, 1, 3], [1, 2, 3], [0, 3, 2]],
+        };
+        let part = PartGeometry {
+            name: "t".into(),
+            size: Vector3::new(0.01, 0.01, 1.0 / 300.0),
+            fixed: false,
+            features: Vec::new(),
+            mesh: Some(std::sync::Arc::new(tetrahedron)),
+        };
+        let line = serde_json::to_string(&part.to_wire()).unwrap();
+        let back = PartGeometry::from_wire(&serde_json::from_str(&line).unwrap()).unwrap();
+        assert_eq!(back, part);
+        let boxed = PartGeometry {
+            mesh: None,
+            ..part.clone()
+        };
+        let line = serde_json::to_string(&boxed.to_wire()).unwrap();
+        assert!(!line.contains("mesh"), "{line}");
+        let mut wrong = part.to_wire();
+        if let Some(mesh) = &mut wrong.mesh {
+            mesh.triangles[2] = [1, 2, 4];
+        }
+        let error = PartGeometry::from_wire(&wrong).unwrap_err();
+        assert!(
+            error.contains("part `t`") && error.contains("beyond its 4"),
+            "{error}"
         );
     }
 

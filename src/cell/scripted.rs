@@ -200,7 +200,7 @@ impl ScriptedCell {
     /// use sigmatask::cell::scripted::ScriptedCell;
     /// let seen = Observation::Pose { camera_from_part: Isometry3::identity(), cov_rot: Matrix3::zeros(), cov_trans: Matrix3::zeros() };
     /// let mut cell = ScriptedCell::new().with_observation("obj1", seen.clone());
-    /// let part = PartGeometry { name: "obj1".into(), size: nalgebra::Vector3::repeat(0.02), fixed: false, features: vec![] };
+    /// let part = PartGeometry { name: "obj1".into(), size: nalgebra::Vector3::repeat(0.02), fixed: false, features: vec![], mesh: None };
     /// assert_eq!(cell.observe("camera", &part, None).unwrap(), seen);
     /// assert!(cell.observe("camera", &part, None).is_err()); // the script is exhausted
     /// ```

@@ -36,7 +36,8 @@ pub use trace::{
 
 use crate::belief::{CorrelatedPose, FitConfig, PoseGaussian};
 use crate::cell::{
-    CancelToken, Cell, CellDescription, CellError, FeatureGeometry, FeatureShape, PartGeometry,
+    CancelToken, Cell, CellDescription, CellError, FeatureGeometry, FeatureShape, MeshGeometry,
+    PartGeometry,
 };
 use crate::check::{FeatureKind, PartShape, StepKind, Task};
 use crate::diagnostic::Diagnostic;
@@ -209,6 +210,13 @@ pub fn part_geometry(task: &Task) -> Vec<PartGeometry> {
                     length: f.length,
                 })
                 .collect(),
+            mesh: match &p.shape {
+                PartShape::Box(_) => None,
+                PartShape::Mesh(mesh) => Some(std::sync::Arc::new(MeshGeometry {
+                    vertices: mesh.vertices().to_vec(),
+                    triangles: mesh.triangles().to_vec(),
+                })),
+            },
         })
         .collect()
 }

@@ -763,6 +763,7 @@ mod tests {
             size: Vector3::new(0.02, 0.05, 0.11),
             fixed: false,
             features: Vec::<FeatureGeometry>::new(),
+            mesh: None,
         }
     }
 

@@ -37,6 +37,7 @@ pub fn parts_with(pins: usize) -> Vec<PartGeometry> {
                     length: 0.03,
                 })
                 .collect(),
+            mesh: None,
         }
     };
     vec![

@@ -73,7 +73,7 @@ pub struct SimCell {
     /// The seed of this run's table: its true height and tilts.
     table_seed: u64,
     /// Each part's box (full sides, m), for which part the jaws close on.
-    sizes: HashMap<String, Vector3<f64>>,
+    bounds: HashMap<String, (Vector3<f64>, Vector3<f64>)>,
 }
 
 fn standard_normal(rng: &mut StdRng) -> Vector3<f64> {
@@ -126,7 +126,7 @@ impl SimCell {
             extremes: Extremes::default(),
             last_hand: None,
             table_seed: seed ^ 0x7ab1_e7ab_1e7a_b1e7,
-            sizes: HashMap::new(),
+            bounds: HashMap::new(),
         }
     }
 
@@ -289,7 +289,7 @@ impl SimCell {
             Vector3::new(
                 mean_xy[0] + sigma_xy * noise.x,
                 mean_xy[1] + sigma_xy * noise.y,
-                part.size.z / 2.0,
+                -part.bounds().0.z,
             ),
             Vector3::z() * (yaw + sigma_yaw * noise.z),
         )
@@ -316,14 +316,15 @@ impl SimCell {
             .copied()
             .unwrap_or((cloud.focal_px, cloud.principal_px));
         let camera_from_part = base_from_camera.inverse() * truth;
-        // The part's image: its box, grown by its tallest pin.
+        // The part's image: its bounds, grown by its tallest pin.
         let reach = part
             .features
             .iter()
             .filter(|f| f.shape == FeatureShape::Pin)
             .map(|f| f.length)
             .fold(0.0, f64::max);
-        let half = part.size / 2.0 + Vector3::repeat(reach);
+        let (lo, hi) = part.bounds();
+        let (lo, hi) = (lo - Vector3::repeat(reach), hi + Vector3::repeat(reach));
         let (mut u0, mut u1, mut v0, mut v1) = (
             f64::INFINITY,
             f64::NEG_INFINITY,
@@ -332,9 +333,9 @@ impl SimCell {
         );
         for i in 0..8 {
             let corner = Vector3::new(
-                if i & 1 == 0 { -half.x } else { half.x },
-                if i & 2 == 0 { -half.y } else { half.y },
-                if i & 4 == 0 { -half.z } else { half.z },
+                if i & 1 == 0 { lo.x } else { hi.x },
+                if i & 2 == 0 { lo.y } else { hi.y },
+                if i & 4 == 0 { lo.z } else { hi.z },
             );
             let p = camera_from_part * nalgebra::Point3::from(corner);
             if p.z <= 1e-3 {
@@ -441,9 +442,13 @@ impl Cell for SimCell {
         let table = self.table_motion();
         world.set_table(&table);
         for (index, part) in parts.iter().enumerate() {
-            self.sizes.insert(part.name.clone(), part.size);
+            self.bounds.insert(part.name.clone(), part.bounds());
             let pose = table * self.placement(index, part);
-            world.add_part(part, &pose, &settings);
+            world
+                .add_part(part, &pose, &settings)
+                .map_err(|e| CellError::NotSupported {
+                    capability: format!("building part `{}`: {e}", part.name),
+                })?;
         }
         // The cameras stand where the description says, up to its own
         // uncertainty: the hand-eye error of this run.
@@ -770,7 +775,7 @@ impl Cell for SimCell {
         }
         // The part between the pads: the one whose box holds the TCP (a
         // part set down on another stands over it, centre over centre).
-        let sizes = self.sizes.clone();
+        let bounds = self.bounds.clone();
         let world = self.world()?;
         let tcp = world.hand_pose().translation.vector;
         let held = world
@@ -779,9 +784,9 @@ impl Cell for SimCell {
             .filter_map(|name| {
                 let pose = world.part_pose(name)?;
                 let local = pose.inverse_transform_point(&tcp.into()).coords;
-                let half = sizes.get(name)? / 2.0;
-                let inside = (0..3).all(|k| local[k].abs() <= half[k] + 3e-3);
-                inside.then(|| (name.clone(), local.norm()))
+                let (lo, hi) = bounds.get(name)?;
+                let inside = (0..3).all(|k| local[k] >= lo[k] - 3e-3 && local[k] <= hi[k] + 3e-3);
+                inside.then(|| (name.clone(), (local - (lo + hi) / 2.0).norm()))
             })
             .min_by(|a, b| a.1.total_cmp(&b.1))
             .map(|(name, _)| name);

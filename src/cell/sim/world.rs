@@ -10,7 +10,7 @@
 
 use super::convert;
 use crate::cell::description::SimDescription;
-use crate::cell::{FeatureShape, PartGeometry};
+use crate::cell::{FeatureShape, MeshGeometry, PartGeometry};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rapier3d_f64::prelude::*;
 use std::collections::BTreeMap;
@@ -250,13 +250,15 @@ impl SimWorld {
         }
     }
 
-    /// Adds a part standing at `pose` (its frame at the box centre).
+    /// Adds a part with its frame at `pose`; an error says why its shape
+    /// cannot be built.
     pub fn add_part(
         &mut self,
         geometry: &PartGeometry,
         pose: &Isometry3<f64>,
         settings: &SimDescription,
-    ) {
+    ) -> Result<(), String> {
+        let colliders = part_colliders(geometry)?;
         let builder = if geometry.fixed {
             RigidBodyBuilder::fixed()
         } else {
@@ -267,7 +269,7 @@ impl SimWorld {
             .bodies
             .insert(builder.pose(convert::pose(pose)));
         let density = settings.part_density_kg_m3;
-        for collider in part_colliders(geometry) {
+        for collider in colliders {
             self.physics.colliders.insert_with_parent(
                 surface(collider, settings.part_friction)
                     .density(density)
@@ -277,6 +279,7 @@ impl SimWorld {
             );
         }
         self.parts.insert(geometry.name.clone(), SimPart { body });
+        Ok(())
     }
 
     /// Moves the table rigidly by `moved` from its nominal place (level,
@@ -521,7 +524,7 @@ fn compliant_joint(lateral_stiffness: f64, mode: ZMode) -> GenericJoint {
 
 /// The colliders of a part, in its frame: the box (with holes cut as
 /// convex pieces) and its pins.
-pub fn part_colliders(geometry: &PartGeometry) -> Vec<ColliderBuilder> {
+pub fn part_colliders(geometry: &PartGeometry) -> Result<Vec<ColliderBuilder>, String> {
     let half = geometry.size / 2.0;
     let mut colliders = Vec::new();
     let holes: Vec<_> = geometry
@@ -529,7 +532,9 @@ pub fn part_colliders(geometry: &PartGeometry) -> Vec<ColliderBuilder> {
         .iter()
         .filter(|f| f.shape == FeatureShape::Hole)
         .collect();
-    if holes.is_empty() {
+    if let Some(mesh) = &geometry.mesh {
+        colliders.push(mesh_collider(mesh)?);
+    } else if holes.is_empty() {
         colliders.push(ColliderBuilder::cuboid(half.x, half.y, half.z));
     } else {
         // Holes open on the top or bottom face; all of one face's holes
@@ -594,7 +599,19 @@ pub fn part_colliders(geometry: &PartGeometry) -> Vec<ColliderBuilder> {
             .position(convert::pose(&pose)),
         );
     }
-    colliders
+    Ok(colliders)
+}
+
+/// A mesh part's solid: the exact triangle mesh (its bores are in it, at
+/// their true clearance), its mass from the enclosed volume. Internal edges
+/// are fixed so a pad or a pin sliding over a flat face does not catch on
+/// the seams between its triangles. A mesh the checker proved always
+/// builds; one that does not (a remote client's) is refused.
+fn mesh_collider(mesh: &MeshGeometry) -> Result<ColliderBuilder, String> {
+    let vertices: Vec<Vector> = mesh.vertices.iter().map(convert::vector).collect();
+    let flags = TriMeshFlags::FIX_INTERNAL_EDGES | TriMeshFlags::ORIENTED;
+    ColliderBuilder::trimesh_with_flags(vertices, mesh.triangles.clone(), flags)
+        .map_err(|e| format!("its mesh is not a triangle mesh: {e}"))
 }
 
 /// A layer `z0..z1` of the rectangle `±hx × ±hy` with round holes cut out:
