@@ -574,6 +574,21 @@ pub enum Refusal {
         /// The target part.
         target: String,
     },
+    /// `grasp planar` of a mesh part lying on a side: the planar squeeze
+    /// holds a part standing on its `-z` side.
+    NotUpright {
+        /// The part.
+        part: String,
+        /// The angle of its +z from up (rad).
+        tilt_rad: f64,
+    },
+    /// `grasp planar`: the pads' plane misses the part's section.
+    NoSection {
+        /// The part.
+        part: String,
+        /// The plane's height in the part's frame (m).
+        height_m: f64,
+    },
 }
 
 impl std::fmt::Display for Refusal {
@@ -598,6 +613,16 @@ impl std::fmt::Display for Refusal {
                 f,
                 "the rotation search needs {turns} turns over ±{:.2}° (at most {max}); localize {target} better first (e.g. `touch localize {target}`)",
                 reach_rad.to_degrees()
+            ),
+            Refusal::NotUpright { part, tilt_rad } => write!(
+                f,
+                "{part} stands with its +z {:.0}° from up; a planar grasp of a mesh part holds it standing on its -z side",
+                tilt_rad.to_degrees()
+            ),
+            Refusal::NoSection { part, height_m } => write!(
+                f,
+                "the pads' plane at z = {:.1} mm in {part}'s frame misses the part",
+                height_m * 1e3
             ),
         }
     }

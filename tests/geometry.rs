@@ -1,7 +1,8 @@
 //! The geometry layer on the repository's example parts (written by
 //! `scripts/make_parts.py`): each file reads as a closed solid of the right
-//! volume, its bore is found where it is and refused where it is not, and a
-//! task of mesh parts checks cleanly but is refused before anything moves.
+//! volume, its bore is found where it is and refused where it is not, its
+//! symmetries are found, and a task of mesh parts checks cleanly and runs
+//! all but touch and place.
 
 use nalgebra::Vector3;
 use sigmatask::geometry::PartShape;
@@ -119,7 +120,7 @@ fn binary_and_ascii_give_the_same_solid() {
 }
 
 #[test]
-fn a_task_of_mesh_parts_checks_but_is_refused_before_anything_moves() {
+fn a_task_of_mesh_parts_checks_and_only_touch_and_place_are_refused() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/check/ok/mesh_parts.task");
     let source = std::fs::read_to_string(&path).unwrap();
     let compiled = sigmatask::compile(&source, Some(&path));
@@ -128,16 +129,22 @@ fn a_task_of_mesh_parts_checks_but_is_refused_before_anything_moves() {
     assert!(matches!(hex.shape, PartShape::Mesh(_)));
     assert_eq!(hex.features[0].outward, -1.0);
     assert!((hex.size - Vector3::new(0.040 / (PI / 6.0).cos(), 0.040, 0.060)).norm() < 1e-7);
-    let refusals = compiled.preflight();
-    assert_eq!(
-        refusals.len(),
-        task.steps.len(),
-        "every step touches a mesh part"
-    );
     assert!(
-        refusals
-            .iter()
-            .all(|d| d.code == "sigmatask::exec::not_available")
+        compiled.preflight().is_empty(),
+        "{:?}",
+        compiled.preflight()
+    );
+    // Touch's contact model is a box's so far: refused before anything
+    // moves, on the step, naming the part.
+    let touched = format!("{source}\ntouch localize bracket touches=6\n");
+    let compiled = sigmatask::compile(&touched, Some(&path));
+    let refusals = compiled.preflight();
+    assert_eq!(refusals.len(), 1, "{refusals:?}");
+    assert_eq!(refusals[0].code, "sigmatask::exec::not_available");
+    assert!(
+        refusals[0].message.contains("touch"),
+        "{}",
+        refusals[0].message
     );
 }
 
@@ -301,4 +308,28 @@ fn without_a_prior_a_resting_hexagon_registers_in_all_the_ways_it_looks_alike() 
         let apart = truth.inverse() * m.camera_from_part;
         apart.translation.vector.norm() < 1e-4 && apart.rotation.angle() < 1e-3
     }));
+}
+
+#[test]
+fn a_part_knows_the_turns_that_map_it_onto_itself() {
+    use sigmatask::geometry::symmetry::symmetries;
+    // The hexagon with its bore from below: six turns about z, no flip
+    // (upside down the bore would be on top). Its bore is a 64-gon, which
+    // a 60° turn maps onto itself only to within its chords' sag (2.7 µm):
+    // at 1 µm only the half turn is a symmetry.
+    let hex = symmetries(&part("hex_bore.stl"), 10e-6);
+    assert_eq!(hex.len(), 6);
+    assert_eq!(symmetries(&part("hex_bore.stl"), 1e-6).len(), 2);
+    for s in &hex {
+        let angle = s.rotation.angle().to_degrees();
+        assert!(
+            (angle / 60.0 - (angle / 60.0).round()).abs() < 1e-9,
+            "{angle}°"
+        );
+        assert!((s.rotation * Vector3::z() - Vector3::z()).norm() < 1e-12);
+    }
+    // The box with its centred bore from below: a half turn about z. The
+    // L-bracket has none.
+    assert_eq!(symmetries(&part("box_bore.stl"), 10e-6).len(), 2);
+    assert_eq!(symmetries(&part("bracket.stl"), 10e-6).len(), 1);
 }

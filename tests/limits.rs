@@ -59,6 +59,13 @@ fn stack_stays_within_the_limits() {
 }
 
 #[test]
+fn hexagon_stays_within_the_limits() {
+    // A mesh part registered without a prior (24 starts) costs a second
+    // of compute per run: a quarter of the trials.
+    within_limits_of("tasks/hexagon.task", trials().div_ceil(4));
+}
+
+#[test]
 fn place_stays_within_the_limits() {
     within_limits("tasks/place.task");
 }
@@ -97,6 +104,7 @@ fn every_task_in_tasks_is_covered() {
         [
             "double_pin.task",
             "double_pin_rotation.task",
+            "hexagon.task",
             "perception.task",
             "place.task",
             "single_pin.task",

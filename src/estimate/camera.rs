@@ -345,12 +345,19 @@ pub fn register_without_prior(
         .ok_or(RegistrationError::Degenerate)
 }
 
+/// Of a resting registration's candidates, the excess of squared residual
+/// (in units of one point's noise variance) within which two are alike.
+const MODE_CHI2: f64 = 16.0;
+/// The least per-point noise assumed (m).
+const MODE_NOISE_FLOOR_M: f64 = 20e-6;
+
 /// Registrations of a mesh part resting on the table without a prior, its
 /// ambiguities kept: from each of its stable poses (`poses`, from
 /// [`crate::geometry::stable::stable_poses`]) at twelve yaws 30° apart
 /// about the table's normal `up` (camera frame), centred where the points
-/// are; every distinct fit whose RMS point distance (each point counted at
-/// most 1 mm) is within 0.05 mm of the best is a mode. A symmetric part (a hexagonal prism seen from
+/// are; every distinct fit whose sum of squared point distances (each
+/// point counted at most 1 mm) exceeds the best's by at most 16 times one
+/// point's noise variance (estimated from the best fit) is a mode. A symmetric part (a hexagonal prism seen from
 /// above) gives one mode per way it looks the same; a part whose view
 /// tells its pose gives one. Best first.
 pub fn register_resting(
@@ -395,17 +402,20 @@ pub fn register_resting(
                 // cannot explain (over a bore it puts where the part is
                 // solid) is evidence against it, which a median would hide.
                 let d = distances(points, mesh, &fit.camera_from_part);
-                let score =
-                    (d.iter().map(|x| x.min(1e-3).powi(2)).sum::<f64>() / d.len() as f64).sqrt();
+                let score = d.iter().map(|x| x.min(1e-3).powi(2)).sum::<f64>();
                 fits.push((score, fit));
             }
         }
     }
     fits.sort_by(|a, b| a.0.total_cmp(&b.0));
     let best = fits.first().ok_or(RegistrationError::Degenerate)?.0;
+    // The points' noise, from the best fit's residual (at least 20 µm, for
+    // a cloud without noise): a pose whose residual exceeds the best's by
+    // more than 16 of it (4σ of one point) is told apart by the points.
+    let noise = (best / (points.len() as f64 - 6.0)).max(MODE_NOISE_FLOOR_M.powi(2));
     let mut modes: Vec<Registration> = Vec::new();
     for (score, fit) in fits {
-        if score > best + 0.05e-3 {
+        if (score - best) / noise > MODE_CHI2 {
             break;
         }
         let known = modes.iter().any(|m| {

@@ -267,7 +267,7 @@ fn contact_among(
 }
 
 /// A polygon's area and centre of area.
-fn area_and_centre(outline: &[Vector2<f64>]) -> (f64, Vector2<f64>) {
+pub fn area_and_centre(outline: &[Vector2<f64>]) -> (f64, Vector2<f64>) {
     let n = outline.len();
     let (mut area, mut moment) = (0.0, Vector2::zeros());
     for i in 0..n {

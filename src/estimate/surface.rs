@@ -95,6 +95,45 @@ impl Face {
         }
         best
     }
+
+    /// The face of a part's solid that faces down the plane's normal most
+    /// at `pose`: a box's face ([`Face::lowest`]), or the one of a mesh's
+    /// stable resting faces (its convex hull's) turned most down, its
+    /// `half` the mesh's support along that face's normal. A mesh face along
+    /// one of the frame's axes takes that axis's name; another is `hull`.
+    pub fn lowest_of(
+        pose: &Isometry3<f64>,
+        shape: &crate::geometry::PartShape,
+        normal: &Vector3<f64>,
+    ) -> (Face, f64) {
+        use crate::geometry::PartShape;
+        let mesh = match shape {
+            PartShape::Box(size) => return Face::lowest(pose, &(size / 2.0), normal),
+            PartShape::Mesh(mesh) => mesh,
+        };
+        const NAMES: [(&str, [f64; 3]); 6] = [
+            ("+x", [1.0, 0.0, 0.0]),
+            ("-x", [-1.0, 0.0, 0.0]),
+            ("+y", [0.0, 1.0, 0.0]),
+            ("-y", [0.0, -1.0, 0.0]),
+            ("+z", [0.0, 0.0, 1.0]),
+            ("-z", [0.0, 0.0, -1.0]),
+        ];
+        crate::geometry::stable::stable_poses(mesh)
+            .into_iter()
+            .map(|rest| {
+                let axis = rest.down.into_inner();
+                let half = shape.support(&axis).dot(&axis);
+                let name = NAMES
+                    .iter()
+                    .find(|(_, a)| Vector3::from(*a).dot(&axis) > 1.0 - 1e-9)
+                    .map_or("hull", |(n, _)| n);
+                let alignment = -(pose.rotation * axis).dot(normal);
+                (Face { axis, half, name }, alignment)
+            })
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+            .unwrap_or_else(|| Face::lowest(pose, &(shape.extent() / 2.0), normal))
+    }
 }
 
 /// A belief conditioned on resting on a plane, and how the conditioning

@@ -161,11 +161,13 @@ pub fn preflight(task: &Task) -> Vec<Diagnostic> {
                 .with_help("this step's estimator has not landed yet; `sigmatask check` still checks the task"),
             );
         }
+        // Touch's contact model and place's face on face are a box's so far.
+        let box_only = matches!(step.kind, StepKind::Touch { .. } | StepKind::Place { .. });
         let meshes: Vec<&str> = step
             .kind
             .parts()
             .into_iter()
-            .filter(|&p| matches!(task.parts[p].shape, PartShape::Mesh(_)))
+            .filter(|&p| box_only && matches!(task.parts[p].shape, PartShape::Mesh(_)))
             .map(|p| task.parts[p].name.as_str())
             .collect();
         if !meshes.is_empty() {
@@ -181,11 +183,44 @@ pub fn preflight(task: &Task) -> Vec<Diagnostic> {
                     step.span,
                     format!("`{}` is a mesh", meshes.join("` and `")),
                 )
-                .with_help("the estimators and the simulated cell run box parts so far; `sigmatask check` proves the mesh, its holes and its pins' seats"),
+                .with_help("locate, grasp, insert and release run mesh parts; touch and place run box parts so far"),
             );
         }
     }
     diagnostics
+}
+
+/// How far (m) a turned mesh may stray from itself and still be the same
+/// part: above a bore's chords' sag (2.7 µm for a 64-gon of 2.25 mm),
+/// well below any clearance.
+const SYMMETRY_TOLERANCE_M: f64 = 50e-6;
+
+/// The turns of a part's frame that map it onto itself, identity first.
+/// A mesh part's are found geometrically, on its surface and its declared
+/// pins and holes; a box part is treated as having
+/// none, as it always was: its estimators keep its faces apart by the
+/// prior they start from.
+pub fn part_symmetries(part: &crate::check::Part) -> Vec<nalgebra::Isometry3<f64>> {
+    match &part.shape {
+        PartShape::Box(_) => vec![nalgebra::Isometry3::identity()],
+        PartShape::Mesh(mesh) => {
+            // Its declared pins and holes must map onto their like too.
+            let keeps_features = |s: &nalgebra::Isometry3<f64>| {
+                part.features.iter().all(|f| {
+                    let moved = s * nalgebra::Point3::from(f.position_in_part);
+                    part.features.iter().any(|g| {
+                        g.kind == f.kind
+                            && (g.radius - f.radius).abs() <= SYMMETRY_TOLERANCE_M
+                            && (g.position_in_part - moved.coords).norm() <= SYMMETRY_TOLERANCE_M
+                    })
+                })
+            };
+            crate::geometry::symmetry::symmetries(mesh, SYMMETRY_TOLERANCE_M)
+                .into_iter()
+                .filter(keeps_features)
+                .collect()
+        }
+    }
 }
 
 /// The geometry a cell needs of the task's parts.
@@ -226,6 +261,10 @@ pub(crate) struct Context<'a> {
     pub description: &'a CellDescription,
     pub config: &'a ExecConfig,
     pub geometry: Vec<PartGeometry>,
+    /// Each part's solid, as the checker proved it.
+    pub shapes: Vec<PartShape>,
+    /// Each part's symmetries ([`part_symmetries`]).
+    pub symmetries: Vec<Vec<nalgebra::Isometry3<f64>>>,
     pub store: BeliefStore,
     pub rng: StdRng,
     cell: &'a mut dyn Cell,
@@ -389,6 +428,8 @@ pub fn execute(
         description,
         config,
         geometry,
+        shapes: task.parts.iter().map(|p| p.shape.clone()).collect(),
+        symmetries: task.parts.iter().map(part_symmetries).collect(),
         store: BeliefStore::new(),
         rng: StdRng::seed_from_u64(config.seed),
         cell,
@@ -502,7 +543,10 @@ pub fn execute(
             .store
             .iter()
             .filter_map(|(name, belief)| {
-                PartRecord::of(name, belief, truth).map(|r| (name.clone(), r))
+                let symmetries = task
+                    .part_named(name)
+                    .map_or(&[][..], |p| &ctx.symmetries[p][..]);
+                PartRecord::of(name, belief, truth, symmetries).map(|r| (name.clone(), r))
             })
             .collect();
         let compute = (wall_start.elapsed().as_secs_f64() - ctx.cell_wall).max(0.0);

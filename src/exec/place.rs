@@ -315,6 +315,7 @@ pub(super) fn place(
     let outcome = squeeze(
         ctx,
         &geometry,
+        None,
         &contact,
         regrasp,
         &mut out.record.regrasp,

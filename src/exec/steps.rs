@@ -11,12 +11,16 @@ use super::trace::StepOutcome;
 use super::{Context, ExecError, Step, Stop};
 use crate::belief::{Particles, PoseGaussian};
 use crate::cell::{CellError, GripOutcome, Observation, PartGeometry};
-use crate::estimate::camera::{CameraModel, register, register_without_prior, uncertainty};
+use crate::check::PartShape;
+use crate::estimate::camera::{
+    BoxSurface, CameraModel, Surface, register_resting, register_to, register_without_prior,
+    uncertainty_to,
+};
 use crate::estimate::grasp::{self as grasp_filter, GraspUpdate, SqueezeModel};
 use crate::estimate::handeye::{self, HandEyeNoise};
 use crate::estimate::surface::{Face, Plane, Rest};
 use crate::record::{
-    CalibrateRecord, GraspRecord, LocateRecord, OutcomeMass, PointCloudRecord, PoseRecord,
+    CalibrateRecord, GraspRecord, LocateRecord, OutcomeMass, PointCloudRecord, PoseRecord, Refusal,
     ReleaseRecord, SigmaPair, TableRecord,
 };
 use nalgebra::{Isometry3, Matrix3, Translation3, Vector3};
@@ -85,13 +89,32 @@ pub(super) fn locate(
         } => {
             let half = geometry.size / 2.0;
             let camera_mean = *base_from_camera.mean();
-            let fit = match &hint {
-                Some(prior) => register(&points_in_camera, &half, &(camera_mean.inverse() * prior)),
-                None => register_without_prior(
+            let shape = ctx.shapes[part].clone();
+            let boxed = BoxSurface(half);
+            let surface: &dyn Surface = match &shape {
+                PartShape::Box(_) => &boxed,
+                PartShape::Mesh(mesh) => mesh.as_ref(),
+            };
+            let up = camera_mean.rotation.inverse() * Vector3::z();
+            let fit = match (&hint, &shape) {
+                (Some(prior), _) => {
+                    register_to(&points_in_camera, surface, &(camera_mean.inverse() * prior))
+                        .map_err(|e| e.to_string())
+                }
+                (None, PartShape::Box(_)) => register_without_prior(
                     &points_in_camera,
                     &half,
-                    &(camera_mean.rotation.inverse() * Vector3::z()),
+                    &up,
                     &camera_mean.rotation.inverse(),
+                )
+                .map_err(|e| e.to_string()),
+                (None, PartShape::Mesh(mesh)) => resting(
+                    &points_in_camera,
+                    mesh,
+                    &ctx.symmetries[part],
+                    &up,
+                    &name,
+                    &mut out.log,
                 ),
             };
             let model = CameraModel {
@@ -102,14 +125,15 @@ pub(super) fn locate(
                 depth_sigma,
             };
             let estimate = fit.and_then(|fit| {
-                let belief = uncertainty(
+                let belief = uncertainty_to(
                     &points_in_camera,
-                    &half,
+                    surface,
                     &fit.camera_from_part,
                     &model,
                     samples,
                     &mut ctx.rng,
-                )?;
+                )
+                .map_err(|e| e.to_string())?;
                 Ok((fit, belief))
             });
             match estimate {
@@ -122,8 +146,12 @@ pub(super) fn locate(
                         from_prior: hint.is_some(),
                     });
                     out.log.approximations.push(format!(
-                        "{name}: {} points registered to the box (RMS {:.2} mm); covariance from {samples} Monte Carlo draws of the calibration and depth noise",
+                        "{name}: {} points registered to the {} (RMS {:.2} mm); covariance from {samples} Monte Carlo draws of the calibration and depth noise",
                         points_in_camera.len(),
+                        match shape {
+                            PartShape::Box(_) => "box",
+                            PartShape::Mesh(_) => "mesh, point to plane",
+                        },
                         fit.rms * 1e3
                     ));
                     belief
@@ -168,6 +196,7 @@ pub(super) fn locate(
     let (base_from_part, rest) = on_table(
         ctx,
         &geometry,
+        &ctx.shapes[part].clone(),
         base_from_part,
         &mut out.record,
         &mut out.log,
@@ -186,6 +215,51 @@ pub(super) fn locate(
         },
     );
     Ok(StepOutcome::Ok)
+}
+
+/// How far apart (m, rad) two registrations may be and still be one pose.
+const SAME_POSE_M: f64 = 1e-3;
+const SAME_POSE_RAD: f64 = 0.02;
+
+/// A mesh part on the table registered without a prior: every way it rests
+/// and turns that fits the cloud best is a mode. Modes that are the part
+/// turned onto itself (its `symmetries`) are one pose, the best fit taken;
+/// modes that are not are a real ambiguity, reported rather than guessed.
+fn resting(
+    points: &[nalgebra::Point3<f64>],
+    mesh: &crate::geometry::mesh::Mesh,
+    symmetries: &[Isometry3<f64>],
+    up: &Vector3<f64>,
+    name: &str,
+    log: &mut StepLog,
+) -> Result<crate::estimate::camera::Registration, String> {
+    let poses = crate::geometry::stable::stable_poses(mesh);
+    let mut modes = register_resting(points, mesh, &poses, up).map_err(|e| e.to_string())?;
+    if modes.is_empty() {
+        return Err("no resting pose fits the points".to_string());
+    }
+    let best = modes.remove(0);
+    let same = |m: &crate::estimate::camera::Registration| {
+        symmetries.iter().any(|s| {
+            let apart = (best.camera_from_part * s).inverse() * m.camera_from_part;
+            apart.translation.vector.norm() < SAME_POSE_M && apart.rotation.angle() < SAME_POSE_RAD
+        })
+    };
+    let distinct = modes.iter().filter(|m| !same(m)).count();
+    if distinct > 0 {
+        return Err(format!(
+            "{} poses of {name} on the table fit the points equally well and are not the part turned onto itself; a prior (an earlier locate) or another view would tell them apart",
+            distinct + 1
+        ));
+    }
+    if !modes.is_empty() {
+        log.approximations.push(format!(
+            "{name}: {} resting poses fit, all the part turned onto itself ({} symmetries); the best fit is taken and its truth is the nearest of them",
+            modes.len() + 1,
+            symmetries.len()
+        ));
+    }
+    Ok(best)
 }
 
 /// σ of the tilt a squeeze gives a part in the closing plane (about the
@@ -223,6 +297,7 @@ fn with_squeeze_tilt(
 fn on_table(
     ctx: &Context<'_>,
     geometry: &PartGeometry,
+    shape: &PartShape,
     located: PoseGaussian,
     record: &mut LocateRecord,
     log: &mut StepLog,
@@ -239,7 +314,7 @@ fn on_table(
         sigma_height,
         sigma_tilt: table.sigma_tilt_rad,
     };
-    let (face, _) = Face::lowest(located.mean(), &(geometry.size / 2.0), &plane.normal);
+    let (face, _) = Face::lowest_of(located.mean(), shape, &plane.normal);
     let rest = Rest::new(&located, face, plane);
     let fused = rest.rests();
     record.table = Some(TableRecord {
@@ -541,7 +616,18 @@ pub(super) fn grasp(
     ctx.store.seat(&name, None);
     let gripper = &ctx.description.gripper;
     let pad_width = gripper.pad_width_m;
-    let tool = crate::plan::grasp::grasp_pose(located.mean(), &geometry.size, pad_width);
+    let footprint = match &ctx.shapes[part] {
+        PartShape::Box(_) => None,
+        PartShape::Mesh(mesh) => match Footprint::of(mesh, &name, located.mean(), pad_width) {
+            Ok(footprint) => Some(footprint),
+            Err(reason) => return Ok(StepOutcome::Refused { reason }),
+        },
+    };
+    let tool = match &footprint {
+        Some(f) => crate::plan::grasp::grasp_pose_at(located.mean(), &f.centre, &f.closing),
+        None => crate::plan::grasp::grasp_pose(located.mean(), &geometry.size, pad_width),
+    };
+    let gripper = &ctx.description.gripper;
     let above = Isometry3::from_parts(
         Translation3::from(
             tool.translation.vector + Vector3::z() * (geometry.size.z + APPROACH_CLEARANCE),
@@ -557,6 +643,7 @@ pub(super) fn grasp(
     squeeze(
         ctx,
         &geometry,
+        footprint.as_ref(),
         &tool,
         Squeeze {
             particles,
@@ -566,6 +653,60 @@ pub(super) fn grasp(
         &mut out.record,
         &mut out.log,
     )
+}
+
+/// What the jaws close on of a mesh part standing upright: the convex
+/// hull of its section at the pads' height.
+pub(super) struct Footprint {
+    /// The hull's centre of area at the pads' height (m, part frame): the
+    /// point the jaws close about.
+    pub centre: Vector3<f64>,
+    /// The direction (part frame) the jaws close along: across the
+    /// hull's narrowest width.
+    pub closing: nalgebra::Vector2<f64>,
+    /// The hull about its centre as the gripper sees it from above (its
+    /// z down: y mirrored), counter-clockwise.
+    pub outline: Vec<nalgebra::Vector2<f64>>,
+}
+
+impl Footprint {
+    /// The footprint of `mesh` standing at `mean`; an error says why the
+    /// planar squeeze does not apply (the part lies on a side, or the
+    /// pads' plane misses it).
+    fn of(
+        mesh: &crate::geometry::mesh::Mesh,
+        part: &str,
+        mean: &Isometry3<f64>,
+        pad_width: f64,
+    ) -> Result<Footprint, Refusal> {
+        let up = mean.rotation.inverse() * Vector3::z();
+        if up.z < 0.99 {
+            return Err(Refusal::NotUpright {
+                part: part.to_string(),
+                tilt_rad: up.z.clamp(-1.0, 1.0).acos(),
+            });
+        }
+        let (lo, hi) = mesh.bounds();
+        let height = lo.z + crate::plan::grasp::pad_height(hi.z - lo.z, pad_width);
+        let no_section = || Refusal::NoSection {
+            part: part.to_string(),
+            height_m: height,
+        };
+        let hull = mesh.section_hull(height).ok_or_else(no_section)?;
+        let corners: Vec<nalgebra::Vector2<f64>> = hull.iter().map(|p| p.coords).collect();
+        let (_, centre) = crate::estimate::grasp::area_and_centre(&corners);
+        let (_, across) = crate::geometry::mesh::narrowest(&hull).ok_or_else(no_section)?;
+        let mut outline: Vec<nalgebra::Vector2<f64>> = corners
+            .iter()
+            .map(|c| nalgebra::Vector2::new(c.x - centre.x, centre.y - c.y))
+            .collect();
+        outline.reverse();
+        Ok(Footprint {
+            centre: Vector3::new(centre.x, centre.y, height),
+            closing: across,
+            outline,
+        })
+    }
 }
 
 /// How a grasp closes and filters.
@@ -585,6 +726,7 @@ pub(super) struct Squeeze {
 pub(super) fn squeeze(
     ctx: &mut Context<'_>,
     geometry: &PartGeometry,
+    footprint: Option<&Footprint>,
     tool: &Isometry3<f64>,
     Squeeze {
         particles,
@@ -681,15 +823,33 @@ pub(super) fn squeeze(
         .zip(&errors)
         .map(|(p, e)| e.apply(tool).inverse() * p)
         .collect();
+    // The squeeze moves the footprint's centre: a mesh part's particles
+    // are of that point (the part's frame moved there) while it runs.
+    let offset = Isometry3::translation(
+        footprint.map_or(0.0, |f| f.centre.x),
+        footprint.map_or(0.0, |f| f.centre.y),
+        0.0,
+    );
+    let relative: Vec<Isometry3<f64>> = match footprint {
+        None => relative,
+        Some(_) => relative.iter().map(|p| p * offset).collect(),
+    };
     let prior = Particles::from_log_weights(relative, in_base.weights().log_values().to_vec())
         .map_err(|e| ExecError::Internal(e.to_string()))?;
     // Which of the part's sides lies along the jaws follows from the plan.
-    let model = SqueezeModel::new(
-        geometry.size.x,
-        geometry.size.y,
-        pad_width,
-        gripper.pad_friction,
-    );
+    let model = match footprint {
+        None => SqueezeModel::new(
+            geometry.size.x,
+            geometry.size.y,
+            pad_width,
+            gripper.pad_friction,
+        ),
+        Some(f) => {
+            SqueezeModel::polygon(&f.outline, pad_width, gripper.pad_friction).ok_or_else(|| {
+                ExecError::Internal(format!("{name}: its footprint is not a convex polygon"))
+            })?
+        }
+    };
     let seed = ctx.rng.random::<u64>();
     match grasp_filter::update(&prior, &model, measured, sigma_width, seed) {
         GraspUpdate::Inconsistent { measured, nearest } => {
@@ -727,7 +887,19 @@ pub(super) fn squeeze(
                 base_from_camera: posterior.ancestors.iter().map(|&i| cameras[i]).collect(),
             });
             let robot = Some(posterior.ancestors.iter().map(|&i| errors[i]).collect());
-            let particles = with_squeeze_tilt(posterior.particles, &mut ctx.rng)
+            let particles = match footprint {
+                None => posterior.particles,
+                Some(_) => {
+                    let back = offset.inverse();
+                    let centred = posterior.particles;
+                    Particles::from_log_weights(
+                        centred.poses().iter().map(|p| p * back).collect(),
+                        centred.weights().log_values().to_vec(),
+                    )
+                    .map_err(|e| ExecError::Internal(e.to_string()))?
+                }
+            };
+            let particles = with_squeeze_tilt(particles, &mut ctx.rng)
                 .map_err(|e| ExecError::Internal(e.to_string()))?;
             ctx.store.set(
                 &name,
@@ -789,6 +961,8 @@ mod tests {
             description: &description,
             config: &config,
             geometry: vec![part()],
+            shapes: vec![PartShape::Box(part().size)],
+            symmetries: vec![vec![Isometry3::identity()]],
             store,
             rng: rand::rngs::StdRng::seed_from_u64(1),
             cell,
@@ -986,6 +1160,8 @@ mod tests {
             description: &description,
             config: &config,
             geometry: vec![part()],
+            shapes: vec![PartShape::Box(part().size)],
+            symmetries: vec![vec![Isometry3::identity()]],
             store,
             rng: rand::rngs::StdRng::seed_from_u64(5),
             cell,

@@ -8,6 +8,7 @@ use crate::belief::PoseGaussian;
 use crate::cell::{CellError, GroundTruth};
 pub use crate::record::{PoseRecord, Refusal};
 use crate::record::{StepDetails, rows};
+use nalgebra::Isometry3;
 use schemars::JsonSchema;
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -80,17 +81,23 @@ pub struct PartRecord {
 const SHOWN_PARTICLES: usize = 200;
 
 impl PartRecord {
-    /// The record of a belief, with the truth when known.
+    /// The record of a belief, with the truth when known. `symmetries`
+    /// are the turns of the part's frame that map the part onto itself
+    /// (the identity alone for a part without any): its truth is then the
+    /// equivalent pose nearest the belief, as no measurement can tell them
+    /// apart.
     pub fn of(
         name: &str,
         belief: &PartBelief,
         truth: Option<&dyn GroundTruth>,
+        symmetries: &[Isometry3<f64>],
     ) -> Option<PartRecord> {
         let (gaussian, particles) = match &belief.representation {
             Representation::Gaussian(g) => (g.clone(), None),
             Representation::Particles(p) => (p.fit_gaussian().ok()?, Some(p.len())),
         };
-        let mut record = PartRecord::from_gaussian(name, belief.frame, &gaussian, particles, truth);
+        let mut record =
+            PartRecord::from_gaussian(name, belief.frame, &gaussian, particles, truth, symmetries);
         if let Representation::Particles(p) = &belief.representation {
             let picks = p
                 .weights()
@@ -111,13 +118,20 @@ impl PartRecord {
         gaussian: &PoseGaussian,
         particles: Option<usize>,
         truth: Option<&dyn GroundTruth>,
+        symmetries: &[Isometry3<f64>],
     ) -> PartRecord {
         let part_frame = gaussian.in_part_frame();
         let s = part_frame.sigmas();
-        let true_pose = truth.and_then(|t| match frame {
-            Frame::Base => t.part_in_base(name),
-            Frame::Gripper => t.part_in_gripper(name),
-        });
+        let true_pose = truth
+            .and_then(|t| match frame {
+                Frame::Base => t.part_in_base(name),
+                Frame::Gripper => t.part_in_gripper(name),
+            })
+            .map(|t| {
+                crate::geometry::symmetry::nearest_equivalent(&t, symmetries, |e| {
+                    gaussian.nees(e).0
+                })
+            });
         let nees = true_pose.map(|t| gaussian.nees(&t));
         PartRecord {
             frame,

@@ -258,18 +258,27 @@ impl Mesh {
 /// The narrowest width of a convex polygon (counter-clockwise): the least,
 /// over its edges, of its extent along the edge's normal.
 pub fn narrowest_width(hull: &[Point2<f64>]) -> f64 {
+    narrowest(hull).map_or(f64::INFINITY, |(width, _)| width)
+}
+
+/// The narrowest width of a convex polygon and the unit direction it is
+/// measured along (an edge's inward normal); `None` for fewer than two
+/// distinct corners.
+pub fn narrowest(hull: &[Point2<f64>]) -> Option<(f64, Vector2<f64>)> {
     let n = hull.len();
     (0..n)
         .filter_map(|i| {
             let e = hull[(i + 1) % n] - hull[i];
             (e.norm() > 0.0).then(|| {
                 let normal = Vector2::new(-e.y, e.x).normalize();
-                hull.iter()
+                let width = hull
+                    .iter()
                     .map(|p| (p - hull[i]).dot(&normal).abs())
-                    .fold(0.0, f64::max)
+                    .fold(0.0, f64::max);
+                (width, normal)
             })
         })
-        .fold(f64::INFINITY, f64::min)
+        .min_by(|a, b| a.0.total_cmp(&b.0))
 }
 
 /// Andrew's monotone chain: the convex hull, counter-clockwise, without

@@ -12,6 +12,7 @@ pub mod features;
 pub mod mesh;
 pub mod stable;
 pub mod stl;
+pub mod symmetry;
 
 use mesh::Mesh;
 use nalgebra::{Point2, Vector3};

@@ -12,16 +12,41 @@ pub fn grasp_pose(mean: &Isometry3<f64>, size: &Vector3<f64>, pad_width: f64) ->
     if size.x > size.y {
         yaw += std::f64::consts::FRAC_PI_2;
     }
-    let pad_half = pad_width / 2.0;
-    let height = if size.z > 2.0 * pad_half + 0.006 {
-        (size.z / 3.0).clamp(pad_half + 0.003, 0.04)
-    } else {
-        size.z / 2.0
-    };
+    let height = pad_height(size.z, pad_width);
     let bottom = mean.translation.z - size.z / 2.0;
     Isometry3::from_parts(
         Translation3::new(mean.translation.x, mean.translation.y, bottom + height),
         UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw)
+            * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI),
+    )
+}
+
+/// The height above a part's bottom the pads close at: a third of its
+/// height, the pads clear of the bottom and at most 40 mm up; half its
+/// height for a part not much taller than the pads.
+pub fn pad_height(height: f64, pad_width: f64) -> f64 {
+    let pad_half = pad_width / 2.0;
+    if height > 2.0 * pad_half + 0.006 {
+        (height / 3.0).clamp(pad_half + 0.003, 0.04)
+    } else {
+        height / 2.0
+    }
+}
+
+/// Where the gripper closes on a part standing upright, given in its own
+/// frame: `centre`, the point between the pads (the footprint's centre at
+/// the pads' height), and `closing`, the horizontal direction the pads
+/// close along. Over the belief's mean, z down.
+pub fn grasp_pose_at(
+    mean: &Isometry3<f64>,
+    centre: &Vector3<f64>,
+    closing: &nalgebra::Vector2<f64>,
+) -> Isometry3<f64> {
+    let along = mean.rotation * Vector3::new(closing.x, closing.y, 0.0);
+    let at = mean * nalgebra::Point3::from(*centre);
+    Isometry3::from_parts(
+        Translation3::from(at.coords),
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), along.y.atan2(along.x))
             * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI),
     )
 }
