@@ -45,7 +45,13 @@ fn fine_hexagon(times: usize) -> sigmatask::cell::PartGeometry {
         name: "hex".into(),
         size: hi - lo,
         fixed: false,
-        features: Vec::new(),
+        features: vec![sigmatask::cell::FeatureGeometry {
+            name: "h1".into(),
+            shape: sigmatask::cell::FeatureShape::Hole,
+            position: nalgebra::Vector3::new(0.0, 0.0, -0.030),
+            radius: 0.00225,
+            length: 0.020,
+        }],
         mesh: Some(std::sync::Arc::new(sigmatask::cell::MeshGeometry {
             vertices: mesh.vertices().to_vec(),
             triangles: mesh.triangles().to_vec(),
@@ -54,8 +60,9 @@ fn fine_hexagon(times: usize) -> sigmatask::cell::PartGeometry {
 }
 
 /// Building the simulated cell's world for one mesh part (278 triangles
-/// split to 4 448 and to 17 792): the table, the hand, the part's exact
-/// triangle mesh collider and its BVH, and the 200 steps (0.4 s of cell
+/// split to 4 448 and to 17 792) with its bore: the table, the hand, the
+/// part's convex pieces (its hull, the layer around the bore cut into the
+/// hull's section and the bore's wedges), and the 200 steps (0.4 s of cell
 /// time) that let it settle on the table.
 #[divan::bench(sample_count = 10, args = [2, 3])]
 fn prepare_a_cell_with_a_mesh_part(bencher: Bencher, splits: usize) {

@@ -1,6 +1,6 @@
 //! The physical world of the simulated cell: the table, the parts built
-//! from their declared geometry (holes as compounds of convex pieces, so the
-//! clearance is physical), and the robot's hand: a kinematic wrist, a
+//! from their declared geometry (a box or a mesh's hull, holes cut as
+//! compounds of convex pieces, so the clearance is physical), and the robot's hand: a kinematic wrist, a
 //! compliant joint to the hand (stiff or pressing along the tool's z), and
 //! two pads on prismatic joints driven by force-limited velocity motors.
 //!
@@ -10,8 +10,8 @@
 
 use super::convert;
 use crate::cell::description::SimDescription;
-use crate::cell::{FeatureShape, MeshGeometry, PartGeometry};
-use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use crate::cell::{FeatureGeometry, FeatureShape, MeshGeometry, PartGeometry};
+use nalgebra::{Isometry3, Point2, Translation3, UnitQuaternion, Vector3};
 use rapier3d_f64::prelude::*;
 use std::collections::BTreeMap;
 
@@ -533,7 +533,7 @@ pub fn part_colliders(geometry: &PartGeometry) -> Result<Vec<ColliderBuilder>, S
         .filter(|f| f.shape == FeatureShape::Hole)
         .collect();
     if let Some(mesh) = &geometry.mesh {
-        colliders.push(mesh_collider(mesh)?);
+        colliders.push(mesh_pieces(mesh, &holes)?);
     } else if holes.is_empty() {
         colliders.push(ColliderBuilder::cuboid(half.x, half.y, half.z));
     } else {
@@ -602,16 +602,269 @@ pub fn part_colliders(geometry: &PartGeometry) -> Result<Vec<ColliderBuilder>, S
     Ok(colliders)
 }
 
-/// A mesh part's solid: the exact triangle mesh (its bores are in it, at
-/// their true clearance), its mass from the enclosed volume. Internal edges
-/// are fixed so a pad or a pin sliding over a flat face does not catch on
-/// the seams between its triangles. A mesh the checker proved always
-/// builds; one that does not (a remote client's) is refused.
-fn mesh_collider(mesh: &MeshGeometry) -> Result<ColliderBuilder, String> {
-    let vertices: Vec<Vector> = mesh.vertices.iter().map(convert::vector).collect();
-    let flags = TriMeshFlags::FIX_INTERNAL_EDGES | TriMeshFlags::ORIENTED;
-    ColliderBuilder::trimesh_with_flags(vertices, mesh.triangles.clone(), flags)
-        .map_err(|e| format!("its mesh is not a triangle mesh: {e}"))
+/// A layer `z0..z1` of a part cut for its holes, and the holes' circles
+/// `(x, y, radius)`.
+type Cut = (f64, f64, Vec<(f64, f64, f64)>);
+
+/// A mesh part's solid as convex pieces, every contact convex on convex:
+/// its convex hull, with the layer that holds each face's declared holes
+/// cut out of it and rebuilt as the hull's section around the holes, its
+/// walls 32 wedges tangent to each bore (as a box's holes are). Exact for a
+/// convex part with bores; for a concave part, its hull (what the grasp and
+/// rest models assume). Rapier's contacts between a cuboid and a triangle
+/// mesh turn a squeezed part by a degree and jam a pin at a polygonal mouth,
+/// so the triangle mesh itself is not used.
+fn mesh_pieces(mesh: &MeshGeometry, holes: &[&FeatureGeometry]) -> Result<ColliderBuilder, String> {
+    let (lo, hi) = mesh.bounds();
+    let mut cuts: Vec<Cut> = Vec::new();
+    for face in [-1.0f64, 1.0] {
+        let on_face: Vec<_> = holes.iter().filter(|h| h.position.z * face > 0.0).collect();
+        if on_face.is_empty() {
+            continue;
+        }
+        let mouth = if face > 0.0 {
+            on_face
+                .iter()
+                .map(|h| h.position.z)
+                .fold(f64::NEG_INFINITY, f64::max)
+        } else {
+            on_face
+                .iter()
+                .map(|h| h.position.z)
+                .fold(f64::INFINITY, f64::min)
+        };
+        let depth = on_face.iter().map(|h| h.length).fold(0.0, f64::max);
+        let (z0, z1) = if face > 0.0 {
+            ((mouth - depth).max(lo.z), hi.z)
+        } else {
+            (lo.z, (mouth + depth).min(hi.z))
+        };
+        let circles = on_face
+            .iter()
+            .map(|h| (h.position.x, h.position.y, h.radius))
+            .collect();
+        cuts.push((z0, z1, circles));
+    }
+    let mut pieces: Vec<(Pose, SharedShape)> = Vec::new();
+    // The hull between the cut layers.
+    let (mut bottom, mut top) = (lo.z, hi.z);
+    for (z0, z1, _) in &cuts {
+        if *z0 <= lo.z + 1e-12 {
+            bottom = bottom.max(*z1);
+        }
+        if *z1 >= hi.z - 1e-12 {
+            top = top.min(*z0);
+        }
+    }
+    if top > bottom {
+        let points = slab_points(mesh, bottom, top);
+        let hull = SharedShape::convex_hull(&points)
+            .ok_or_else(|| "its mesh has no convex hull (its corners are flat)".to_string())?;
+        pieces.push((Pose::IDENTITY, hull));
+    }
+    for (z0, z1, circles) in &cuts {
+        let section: Vec<Point2<f64>> = slab_points(mesh, *z0, *z1)
+            .iter()
+            .map(|p| Point2::new(p.x, p.y))
+            .collect();
+        let outline = hull_2d(section);
+        if outline.len() < 3 {
+            return Err("its section at a hole has no area".to_string());
+        }
+        pieces.extend(holed_section(&outline, *z0, *z1, circles));
+    }
+    if pieces.is_empty() {
+        return Err("its mesh has no volume".to_string());
+    }
+    Ok(ColliderBuilder::compound(pieces))
+}
+
+/// The corners of `mesh` with `z0 ≤ z ≤ z1` and where its edges cross those
+/// two planes.
+fn slab_points(mesh: &MeshGeometry, z0: f64, z1: f64) -> Vec<Vector> {
+    let mut points: Vec<Vector> = mesh
+        .vertices
+        .iter()
+        .filter(|v| v.z >= z0 - 1e-12 && v.z <= z1 + 1e-12)
+        .map(convert::vector)
+        .collect();
+    for t in &mesh.triangles {
+        for k in 0..3 {
+            let (a, b) = (
+                mesh.vertices[t[k] as usize],
+                mesh.vertices[t[(k + 1) % 3] as usize],
+            );
+            for z in [z0, z1] {
+                if (a.z - z) * (b.z - z) < 0.0 {
+                    let s = (z - a.z) / (b.z - a.z);
+                    points.push(convert::vector(&(a + (b - a) * s)));
+                }
+            }
+        }
+    }
+    points
+}
+
+/// The convex hull of points in the plane, counter-clockwise.
+fn hull_2d(mut points: Vec<Point2<f64>>) -> Vec<Point2<f64>> {
+    points.sort_by(|a, b| a.x.total_cmp(&b.x).then(a.y.total_cmp(&b.y)));
+    points.dedup_by(|a, b| (*a - *b).norm() < 1e-12);
+    if points.len() < 3 {
+        return points;
+    }
+    let cross = |o: &Point2<f64>, a: &Point2<f64>, b: &Point2<f64>| (a - o).perp(&(b - o));
+    let mut hull: Vec<Point2<f64>> = Vec::new();
+    for pass in 0..2 {
+        let start = hull.len();
+        let ordered: Vec<Point2<f64>> = if pass == 0 {
+            points.clone()
+        } else {
+            points.iter().rev().copied().collect()
+        };
+        for p in ordered {
+            while hull.len() >= start + 2
+                && cross(&hull[hull.len() - 2], &hull[hull.len() - 1], &p) <= 1e-18
+            {
+                hull.pop();
+            }
+            hull.push(p);
+        }
+        hull.pop();
+    }
+    hull
+}
+
+/// A convex polygon clipped to the half-plane left of the line `a → b`.
+fn clip(polygon: &[Point2<f64>], a: Point2<f64>, b: Point2<f64>) -> Vec<Point2<f64>> {
+    let side = |p: &Point2<f64>| (b - a).perp(&(p - a));
+    let mut out = Vec::new();
+    for i in 0..polygon.len() {
+        let (p, q) = (polygon[i], polygon[(i + 1) % polygon.len()]);
+        let (sp, sq) = (side(&p), side(&q));
+        if sp >= 0.0 {
+            out.push(p);
+        }
+        if (sp >= 0.0) != (sq >= 0.0) {
+            out.push(p + (q - p) * (sp / (sp - sq)));
+        }
+    }
+    out
+}
+
+/// `polygon` ∩ `window` (both convex, counter-clockwise).
+fn intersect(polygon: &[Point2<f64>], window: &[Point2<f64>]) -> Vec<Point2<f64>> {
+    let mut out = polygon.to_vec();
+    for i in 0..window.len() {
+        if out.len() < 3 {
+            break;
+        }
+        out = clip(&out, window[i], window[(i + 1) % window.len()]);
+    }
+    out
+}
+
+/// The prism `z0..z1` over a convex polygon, as a convex piece.
+fn prism(polygon: &[Point2<f64>], z0: f64, z1: f64) -> Option<(Pose, SharedShape)> {
+    if polygon.len() < 3 {
+        return None;
+    }
+    let area: f64 = (0..polygon.len())
+        .map(|i| {
+            polygon[i]
+                .coords
+                .perp(&polygon[(i + 1) % polygon.len()].coords)
+        })
+        .sum::<f64>()
+        / 2.0;
+    if area < 1e-12 {
+        return None;
+    }
+    let points: Vec<Vector> = polygon
+        .iter()
+        .flat_map(|p| [Vector::new(p.x, p.y, z0), Vector::new(p.x, p.y, z1)])
+        .collect();
+    SharedShape::convex_hull(&points).map(|s| (Pose::IDENTITY, s))
+}
+
+/// A layer `z0..z1` of the convex `outline` with round holes cut out: the
+/// wedges of [`holed_layer`] around each hole and the outline's cells on
+/// the grid of the squares' edges, each clipped to the outline.
+fn holed_section(
+    outline: &[Point2<f64>],
+    z0: f64,
+    z1: f64,
+    circles: &[(f64, f64, f64)],
+) -> Vec<(Pose, SharedShape)> {
+    let (mut x0, mut x1, mut y0, mut y1) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
+    for p in outline {
+        (x0, x1, y0, y1) = (x0.min(p.x), x1.max(p.x), y0.min(p.y), y1.max(p.y));
+    }
+    let squares: Vec<(f64, f64, f64, f64)> = circles
+        .iter()
+        .map(|&(cx, cy, r)| {
+            let reach = r + 0.004;
+            (cx - reach, cx + reach, cy - reach, cy + reach)
+        })
+        .collect();
+    let mut xs = vec![x0, x1];
+    let mut ys = vec![y0, y1];
+    for &(a, b, c, d) in &squares {
+        xs.extend([a.clamp(x0, x1), b.clamp(x0, x1)]);
+        ys.extend([c.clamp(y0, y1), d.clamp(y0, y1)]);
+    }
+    xs.sort_by(f64::total_cmp);
+    ys.sort_by(f64::total_cmp);
+    xs.dedup_by(|a, b| (*a - *b).abs() < 1e-12);
+    ys.dedup_by(|a, b| (*a - *b).abs() < 1e-12);
+    let rect = |a: f64, b: f64, c: f64, d: f64| {
+        vec![
+            Point2::new(a, c),
+            Point2::new(b, c),
+            Point2::new(b, d),
+            Point2::new(a, d),
+        ]
+    };
+    let mut pieces = Vec::new();
+    for wx in xs.windows(2) {
+        for wy in ys.windows(2) {
+            let (mx, my) = (0.5 * (wx[0] + wx[1]), 0.5 * (wy[0] + wy[1]));
+            let inside = squares
+                .iter()
+                .any(|&(a, b, c, d)| mx > a && mx < b && my > c && my < d);
+            if inside {
+                continue;
+            }
+            pieces.extend(prism(
+                &intersect(outline, &rect(wx[0], wx[1], wy[0], wy[1])),
+                z0,
+                z1,
+            ));
+        }
+    }
+    for (&(cx, cy, r), &(a, b, c, d)) in circles.iter().zip(&squares) {
+        let step = std::f64::consts::TAU / HOLE_SEGMENTS as f64;
+        let square = rect(a, b, c, d);
+        for k in 0..HOLE_SEGMENTS {
+            let (a0, a1) = (k as f64 * step, (k + 1) as f64 * step);
+            let corner = r / (0.5 * step).cos();
+            let far = 1.0;
+            // The wedge: the tangent chord and the two rays out of the square.
+            let wedge = vec![
+                Point2::new(cx + corner * a0.cos(), cy + corner * a0.sin()),
+                Point2::new(cx + far * a0.cos(), cy + far * a0.sin()),
+                Point2::new(cx + far * a1.cos(), cy + far * a1.sin()),
+                Point2::new(cx + corner * a1.cos(), cy + corner * a1.sin()),
+            ];
+            let piece = intersect(&intersect(&wedge, &square), outline);
+            pieces.extend(prism(&piece, z0, z1));
+        }
+    }
+    pieces
 }
 
 /// A layer `z0..z1` of the rectangle `±hx × ±hy` with round holes cut out:

@@ -2,7 +2,6 @@
 //! clearance.
 
 use super::*;
-use crate::cell::FeatureGeometry;
 
 fn settings() -> SimDescription {
     SimDescription::default()
