@@ -137,10 +137,12 @@ fn a_rotation_search_of_too_many_turns_is_refused_with_what_would_help() {
 
 #[test]
 fn the_second_pin_is_found_by_turning_about_the_first() {
-    // Seed 21 of `tasks/double_pin_rotation.task`: obj1's true angle puts
-    // the second pin 0.9 mm off its hole once the first is found (2.1° at
-    // 24 mm), beyond what the pattern at the belief's mean catches.
-    let trace = run_in_sim(&compiled("tasks/double_pin_rotation.task"), 21);
+    // Seed 129 of `tasks/double_pin_rotation.task`: obj1's true angle puts
+    // the second pin 1.07 mm off its hole once the first is found (2.5° at
+    // 24 mm), beyond what the pattern at the belief's mean catches even
+    // with the first pin anywhere in its clearance (seed 21, 0.9 mm off,
+    // went in at the mean once a sliding bore dropped where it should).
+    let trace = run_in_sim(&compiled("tasks/double_pin_rotation.task"), 129);
     assert_eq!(trace.outcome, RunOutcome::Succeeded, "{}", trace.table());
     let insert = trace.steps.last().expect("the insertion");
     let d = insert_record(insert);

@@ -24,6 +24,7 @@
 //!
 //! A run is reproducible from its seed: same seed, same world, same trace.
 
+mod contacts;
 mod convert;
 mod world;
 
@@ -49,6 +50,11 @@ const OBSERVE_TIME: f64 = 0.5;
 const CLOSE_TIMEOUT: f64 = 3.0;
 /// How long a guarded move takes to reach its speed (s).
 const ACCELERATION_TIME: f64 = 0.05;
+/// How fast a compliant path closes the gap between the tool and its path
+/// (s), and the most the wrist leads the path by to do it (m): 1 mm is
+/// 15 N at the default lateral stiffness, under the cell's force limits.
+const TRACKING_TIME_S: f64 = 0.05;
+const MAX_LEAD_M: f64 = 1.0e-3;
 
 /// The simulated cell.
 pub struct SimCell {
@@ -660,7 +666,14 @@ impl Cell for SimCell {
             self.step_to(&start)?;
         }
         let reference = self.world()?.hand_pose().translation.vector.dot(&tool_z);
-        let mut wrist = start;
+        // Where the tool should be on the path, and how far the wrist leads
+        // it: the waypoints are the tool's, and the compliant wrist drags the
+        // hand behind by friction over stiffness (0.4–0.7 mm at 10 N on the
+        // hexagon, more than its 0.25 mm clearance). The arm reads the
+        // tool's position and closes the gap with integral action, bounded.
+        let mut along = start.translation.vector;
+        let mut lead = Vector3::zeros();
+        let lateral = |v: Vector3<f64>| v - tool_z * v.dot(&tool_z);
         let mut outcome = None;
         'path: for (index, waypoint) in path.waypoints_in_base.iter().enumerate() {
             // Waypoints are positions in the plane; the wrist keeps its height.
@@ -670,17 +683,21 @@ impl Cell for SimCell {
                     outcome = Some(Err(CellError::Cancelled));
                     break 'path;
                 }
-                let to_goal = goal - wrist.translation.vector;
+                let to_goal = goal - along;
                 let reached = to_goal.norm() <= path.speed * dt;
-                let next = if reached {
+                along = if reached {
                     goal
                 } else {
-                    wrist.translation.vector + to_goal.normalize() * path.speed * dt
+                    along + to_goal.normalize() * path.speed * dt
                 };
-                wrist = Isometry3::from_parts(Translation3::from(next), start.rotation);
+                let wrist = Isometry3::from_parts(Translation3::from(along + lead), start.rotation);
                 self.step_to(&wrist)?;
                 let wrench = self.sensor_wrench()?;
                 let hand = self.world()?.hand_pose();
+                lead += lateral(along - hand.translation.vector) * (dt / TRACKING_TIME_S);
+                if lead.norm() > MAX_LEAD_M {
+                    lead *= MAX_LEAD_M / lead.norm();
+                }
                 let offset = hand.translation.vector - start.translation.vector;
                 let excursion = (offset - tool_z * offset.dot(&tool_z)).norm();
                 self.extremes.max_search_excursion_m =

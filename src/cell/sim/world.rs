@@ -97,6 +97,7 @@ impl SimWorld {
     /// `tool` with its pads open to `max_opening` (m), the gripper's stroke.
     pub fn new(settings: &SimDescription, tool: &Isometry3<f64>, max_opening: f64) -> SimWorld {
         let mut physics = PhysicsWorld::new();
+        physics.narrow_phase = NarrowPhase::with_query_dispatcher(super::contacts::FreshContacts);
         physics.gravity = Vector::new(0.0, 0.0, -9.81);
         let p = &mut physics.integration_parameters;
         p.dt = settings.dt_s;

@@ -444,3 +444,65 @@ fn the_sensor_reads_the_torque_of_an_off_centre_load() {
         );
     }
 }
+
+/// Slides `held` pressed with `force` (N) at 2 mm/s along −x from 1.5 mm
+/// off `base`'s pin across it; returns how far it has sunk onto the pin (m)
+/// when its bore's axis is `past` (m) beyond the pin's.
+fn slide_across(base: &PartGeometry, held: &PartGeometry, force: f64, past: f64) -> f64 {
+    let s = settings();
+    let pin = base
+        .features
+        .iter()
+        .find(|f| f.shape == FeatureShape::Pin)
+        .expect("a pin");
+    let tip = base.size.z + pin.length;
+    let half = held.size.z / 2.0;
+    let held_pose = Isometry3::translation(0.5015, 0.0, tip + 0.001 + half);
+    let mut tool = top_grasp(
+        held_pose.translation.vector - Vector3::z() * (half - 0.03),
+        0.0,
+    );
+    let mut world = SimWorld::new(&s, &tool, MAX_OPENING);
+    world
+        .add_part(
+            base,
+            &Isometry3::translation(0.5, 0.0, base.size.z / 2.0),
+            &s,
+        )
+        .expect("builds");
+    world.add_part(held, &held_pose, &s).expect("builds");
+    world.weld(&held.name);
+    for _ in 0..100 {
+        world.set_wrist_target(&tool);
+        world.step();
+    }
+    world.set_z_mode(ZMode::Press(force));
+    for _ in 0..(0.5 / s.dt_s) as usize {
+        world.set_wrist_target(&tool);
+        world.step();
+    }
+    for _ in 0..(2.0 / s.dt_s) as usize {
+        tool.translation.vector.x -= 0.002 * s.dt_s;
+        world.set_wrist_target(&tool);
+        world.step();
+        let pose = world.part_pose(&held.name).expect("held");
+        if pose.translation.x - 0.5 < -past {
+            return tip + half - pose.translation.z;
+        }
+    }
+    0.0
+}
+
+#[test]
+fn a_bore_sliding_over_its_pin_drops_onto_it_as_it_passes() {
+    // Parry's reused contact manifolds held the bore up on the face it slid
+    // off until its far wall caught the pin: the hexagon slid over its pin
+    // and sank 0.2 mm at its far wall, 0.25 mm past.
+    for (what, base, held) in [
+        ("hexagon", small_pin_block(), hex_part(0.00225)),
+        ("block", pinned_block(), holed_block()),
+    ] {
+        let sunk = slide_across(&base, &held, 10.0, 0.2e-3);
+        assert!(sunk > 0.5e-3, "the {what} sank {sunk} m");
+    }
+}
