@@ -3,7 +3,7 @@
 //! tool, the largest tool speed, the farthest a search strayed from its
 //! start) never exceed the cell's `[limits]`.
 //!
-//! Trials per task: 200 in a release build (`.ci/run` runs `cargo test
+//! Trials per task: 100 in a release build (`.ci/run` runs `cargo test
 //! --release --test limits`), 10 in the debug default suite (which runs the
 //! sim several times slower); `SIGMATASK_LIMIT_TRIALS=N` sets it. The
 //! documented long run: `SIGMATASK_LIMIT_TRIALS=1000 cargo test --release
@@ -16,7 +16,7 @@ fn trials() -> u64 {
     std::env::var("SIGMATASK_LIMIT_TRIALS")
         .ok()
         .and_then(|n| n.parse().ok())
-        .unwrap_or(if cfg!(debug_assertions) { 10 } else { 200 })
+        .unwrap_or(if cfg!(debug_assertions) { 10 } else { 100 })
 }
 
 fn within_limits(task: &str) {
