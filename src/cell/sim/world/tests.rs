@@ -117,13 +117,14 @@ fn press(offset: f64, force: f64, seconds: f64) -> (f64, Vector3<f64>) {
 /// Presses `held` (its bore at its frame's x = y = 0, its bottom at
 /// `-size.z / 2`) onto `base`'s pin (at its frame's x = y = 0, on its top
 /// at `size.z / 2`).
-fn press_part(
+/// `held` welded in the hand `offset` (m) along x off `base`'s pin, its
+/// bottom 1 mm above the tip, after the hand settles; with the tool pose,
+/// the pin tip's height and `held`'s half height.
+fn over_the_pin(
     base: &PartGeometry,
     held: &PartGeometry,
     offset: f64,
-    force: f64,
-    seconds: f64,
-) -> (f64, Vector3<f64>) {
+) -> (SimWorld, Isometry3<f64>, f64, f64) {
     let s = settings();
     let pin = base
         .features
@@ -151,6 +152,18 @@ fn press_part(
         world.set_wrist_target(&tool);
         world.step();
     }
+    (world, tool, tip, half)
+}
+
+fn press_part(
+    base: &PartGeometry,
+    held: &PartGeometry,
+    offset: f64,
+    force: f64,
+    seconds: f64,
+) -> (f64, Vector3<f64>) {
+    let s = settings();
+    let (mut world, tool, tip, half) = over_the_pin(base, held, offset);
     world.set_z_mode(ZMode::Press(force));
     for _ in 0..(seconds / s.dt_s) as usize {
         world.set_wrist_target(&tool);
@@ -450,32 +463,7 @@ fn the_sensor_reads_the_torque_of_an_off_centre_load() {
 /// when its bore's axis is `past` (m) beyond the pin's.
 fn slide_across(base: &PartGeometry, held: &PartGeometry, force: f64, past: f64) -> f64 {
     let s = settings();
-    let pin = base
-        .features
-        .iter()
-        .find(|f| f.shape == FeatureShape::Pin)
-        .expect("a pin");
-    let tip = base.size.z + pin.length;
-    let half = held.size.z / 2.0;
-    let held_pose = Isometry3::translation(0.5015, 0.0, tip + 0.001 + half);
-    let mut tool = top_grasp(
-        held_pose.translation.vector - Vector3::z() * (half - 0.03),
-        0.0,
-    );
-    let mut world = SimWorld::new(&s, &tool, MAX_OPENING);
-    world
-        .add_part(
-            base,
-            &Isometry3::translation(0.5, 0.0, base.size.z / 2.0),
-            &s,
-        )
-        .expect("builds");
-    world.add_part(held, &held_pose, &s).expect("builds");
-    world.weld(&held.name);
-    for _ in 0..100 {
-        world.set_wrist_target(&tool);
-        world.step();
-    }
+    let (mut world, mut tool, tip, half) = over_the_pin(base, held, 1.5e-3);
     world.set_z_mode(ZMode::Press(force));
     for _ in 0..(0.5 / s.dt_s) as usize {
         world.set_wrist_target(&tool);
