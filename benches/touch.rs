@@ -1,5 +1,7 @@
 //! Benchmark of touch localization (divan): six touches on three faces of
-//! a 60 × 40 × 30 mm box, σ_p 10 µm, from a 5 mm / 5° prior, the Scaling
+//! a 60 × 40 × 30 mm box, and on four faces of the hexagonal prism of
+//! `tasks/parts/` as a mesh of 4 448 triangles (each facet split in four
+//! three times over), σ_p 10 µm, from a 5 mm / 5° prior, the Scaling
 //! Series and its polish into 2 000 posterior particles. Run
 //! `cargo bench --bench touch` (target ≤ 200 ms on one core:
 //! `RAYON_NUM_THREADS=1`).
@@ -9,7 +11,12 @@ use nalgebra::{Isometry3, Matrix6, Point3, Translation3, Unit, UnitQuaternion, V
 use rand::SeedableRng;
 use rand::rngs::StdRng;
 use sigmatask::belief::CorrelatedPose;
-use sigmatask::estimate::touch::{ProximityModel, ScalingSeries, TouchReading, localize};
+use sigmatask::estimate::touch::{
+    ProximityModel, ScalingSeries, TouchMesh, TouchReading, TouchShape, localize,
+};
+use sigmatask::geometry::mesh::Mesh;
+use sigmatask::geometry::stl;
+use std::sync::Arc;
 
 fn main() {
     divan::main();
@@ -17,7 +24,7 @@ fn main() {
 
 fn scene() -> (CorrelatedPose, Vec<TouchReading>, ProximityModel) {
     let model = ProximityModel {
-        half_extents: Vector3::new(0.03, 0.02, 0.015),
+        shape: TouchShape::Box(Vector3::new(0.03, 0.02, 0.015)),
         tip_radius: 0.003,
         sigma_position: 1e-5,
         sigma_normal: 0.1,
@@ -53,6 +60,72 @@ fn scene() -> (CorrelatedPose, Vec<TouchReading>, ProximityModel) {
 #[divan::bench]
 fn six_touches_six_dof(bencher: Bencher) {
     let (prior, readings, model) = scene();
+    let config = ScalingSeries::default();
+    bencher.bench(|| {
+        let mut rng = StdRng::seed_from_u64(7);
+        localize(black_box(&prior), &readings, &model, &config, &mut rng)
+    });
+}
+
+/// The example prism, each facet split in four `times` times.
+fn fine_hexagon(times: usize) -> Mesh {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tasks/parts/hex_bore.stl");
+    let mut facets = stl::parse(&std::fs::read(path).expect("the example part")).expect("STL");
+    for _ in 0..times {
+        facets = facets
+            .iter()
+            .flat_map(|[a, b, c]| {
+                let (ab, bc, ca) = ((a + b) / 2.0, (b + c) / 2.0, (c + a) / 2.0);
+                [[*a, ab, ca], [ab, *b, bc], [ca, bc, *c], [ab, bc, ca]]
+            })
+            .collect();
+    }
+    Mesh::from_facets(&facets, 1e-3).expect("a solid")
+}
+
+#[divan::bench]
+fn six_touches_six_dof_on_a_4448_triangle_mesh(bencher: Bencher) {
+    let mesh = Arc::new(fine_hexagon(3));
+    let model = ProximityModel {
+        shape: TouchShape::Mesh(Arc::new(TouchMesh::new(mesh))),
+        tip_radius: 0.003,
+        sigma_position: 1e-5,
+        sigma_normal: 0.1,
+        outlier_distance: 5.0,
+    };
+    let truth = Isometry3::from_parts(
+        Translation3::new(0.5, 0.1, 0.03),
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.3),
+    );
+    // Three on the top, two on the flat facing +y, one on the flat at −30°
+    // from +x (its outward normal).
+    let touch = |p: Point3<f64>, n: Vector3<f64>| TouchReading::Contact {
+        centre: truth * (p + n * model.tip_radius),
+        normal: Unit::new_normalize(truth.rotation * n),
+    };
+    let side = |angle: f64, along: f64, z: f64| {
+        let n = Vector3::new(angle.cos(), angle.sin(), 0.0);
+        let t = Vector3::new(-angle.sin(), angle.cos(), 0.0);
+        (Point3::from(n * 0.02 + t * along + Vector3::z() * z), n)
+    };
+    let (a, na) = side(std::f64::consts::FRAC_PI_2, -0.006, 0.01);
+    let (b, nb) = side(std::f64::consts::FRAC_PI_2, 0.006, -0.01);
+    let (c, nc) = side(-std::f64::consts::FRAC_PI_6, 0.004, 0.0);
+    let readings = vec![
+        touch(Point3::new(-0.01, -0.008, 0.03), Vector3::z()),
+        touch(Point3::new(0.012, -0.004, 0.03), Vector3::z()),
+        touch(Point3::new(0.0, 0.012, 0.03), Vector3::z()),
+        touch(a, na),
+        touch(b, nb),
+        touch(c, nc),
+    ];
+    let s = Vector6::new(0.087, 0.087, 0.087, 5e-3, 5e-3, 5e-3);
+    let off = Isometry3::from_parts(
+        Translation3::new(0.004, -0.003, 0.002),
+        UnitQuaternion::from_euler_angles(0.03, -0.04, 0.05),
+    );
+    let prior = CorrelatedPose::new(off * truth, Matrix6::from_diagonal(&s.component_mul(&s)))
+        .expect("prior");
     let config = ScalingSeries::default();
     bencher.bench(|| {
         let mut rng = StdRng::seed_from_u64(7);

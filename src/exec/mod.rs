@@ -161,8 +161,8 @@ pub fn preflight(task: &Task) -> Vec<Diagnostic> {
                 .with_help("this step's estimator has not landed yet; `sigmatask check` still checks the task"),
             );
         }
-        // Touch's contact model and place's face on face are a box's so far.
-        let box_only = matches!(step.kind, StepKind::Touch { .. } | StepKind::Place { .. });
+        // Place's face on face is a box's so far.
+        let box_only = matches!(step.kind, StepKind::Place { .. });
         let meshes: Vec<&str> = step
             .kind
             .parts()
@@ -183,7 +183,7 @@ pub fn preflight(task: &Task) -> Vec<Diagnostic> {
                     step.span,
                     format!("`{}` is a mesh", meshes.join("` and `")),
                 )
-                .with_help("locate, grasp, insert and release run mesh parts; touch and place run box parts so far"),
+                .with_help("locate, touch, grasp, insert and release run mesh parts; place runs box parts so far"),
             );
         }
     }

@@ -15,12 +15,14 @@ use super::{Context, Step, Stop};
 use crate::belief::CorrelatedPose;
 use crate::belief::left_perturbation;
 use crate::cell::{FeatureShape, GuardedMove, GuardedOutcome, StopCondition};
+use crate::check::PartShape;
 use crate::estimate::touch::{
-    FACE_NAMES, Keepout, ProximityModel, ScalingSeries, TouchReading, TouchSession, TouchSetting,
-    highest_corner, localize_from,
+    Keepout, ProximityModel, ScalingSeries, TouchMesh, TouchReading, TouchSession, TouchSetting,
+    TouchShape, localize_from,
 };
 use crate::record::{ReadingRecord, TouchOne, TouchRecord};
 use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3, Vector6};
+use std::sync::Arc;
 use std::time::Instant;
 
 /// The table's top in the base frame (m).
@@ -51,26 +53,26 @@ pub(super) fn touch(
     out.subjects = vec![name.clone()];
     let located = super::steps::in_base(ctx, &name, "touch localize", &mut out.log)?;
     let probe = ctx.description.probe.clone();
+    let shape = match &ctx.shapes[part] {
+        PartShape::Box(size) => TouchShape::Box(size / 2.0),
+        PartShape::Mesh(mesh) => TouchShape::Mesh(Arc::new(TouchMesh::new(mesh.clone()))),
+    };
     let model = ProximityModel {
-        half_extents: geometry.size / 2.0,
+        shape,
         tip_radius: probe.tip_radius_m,
         sigma_position: probe.position_sigma_m,
         sigma_normal: probe.normal_sigma_rad,
         outlier_distance: OUTLIER_SIGMAS,
     };
-    let half = geometry.size / 2.0;
+    // Features on the top and bottom faces: a pin stands out of its face;
+    // a hole's mouth is no face (a mesh's bore is in its faces' outlines
+    // already, a box's is not).
     let keepouts = geometry
         .features
         .iter()
         .filter_map(|f| {
-            let face = if (f.position.z - half.z).abs() < 1e-6 {
-                4
-            } else if (f.position.z + half.z).abs() < 1e-6 {
-                5
-            } else {
-                return None;
-            };
-            // A pin stands out of the face; a hole's mouth is no face.
+            let axis = Vector3::z() * f.position.z.signum();
+            let face = model.shape.face_at(&f.position, &axis)?;
             Some(Keepout {
                 face,
                 centre: Point3::from(f.position),
@@ -80,7 +82,7 @@ pub(super) fn touch(
         })
         .collect();
     let setting = TouchSetting {
-        model,
+        model: model.clone(),
         keepouts,
         table_z: TABLE_Z,
         reach: probe.reach_m,
@@ -93,7 +95,7 @@ pub(super) fn touch(
             .fold(0.0, f64::max),
     };
     let prior = CorrelatedPose::from_decoupled(&located);
-    let safe_z = safe_height(ctx, &prior, &geometry.size) + SAFE_CLEARANCE;
+    let safe_z = safe_height(ctx, part, &prior) + SAFE_CLEARANCE;
     let offset = probe.tip_offset_m;
     // The tool pose that puts the tip's centre at `tip`.
     let tool_at = |tip: &Point3<f64>| {
@@ -199,7 +201,7 @@ fn touch_all(
         session.record(plan, reading);
         let xyz = |p: &Point3<f64>| [p.x, p.y, p.z];
         out.record.touches.push(TouchOne {
-            face: FACE_NAMES[plan.face].to_string(),
+            face: session.setting().model.shape.face_name(plan.face),
             point_in_part_m: xyz(&plan.point_in_part),
             start_m: xyz(&plan.start),
             direction: [plan.direction.x, plan.direction.y, plan.direction.z],
@@ -318,13 +320,21 @@ fn conclude(
     record.prior_sigma_trans_m = Some([psd(3), psd(4), psd(5)]);
     if let Some(truth) = ctx.truth().and_then(|t| t.part_in_base(name)) {
         let mean = estimate.gaussian.mean();
+        let inverse = estimate.gaussian.cov().try_inverse();
+        let nees_of = |pose: &Isometry3<f64>| {
+            let (rot, trans) = left_perturbation(mean, pose);
+            let d = Vector6::new(rot.x, rot.y, rot.z, trans.x, trans.y, trans.z);
+            inverse.map(|inv| (d.transpose() * inv * d)[0])
+        };
+        // A part that looks alike turned: its truth is the nearest of its
+        // equivalents, as in the trace's part records.
+        let part = ctx.geometry.iter().position(|g| g.name == name);
+        let symmetries = part.map_or(&[][..], |p| &ctx.symmetries[p][..]);
+        let truth = crate::geometry::symmetry::nearest_equivalent(&truth, symmetries, |e| {
+            nees_of(e).unwrap_or(f64::INFINITY)
+        });
         let (rot, trans) = left_perturbation(mean, &truth);
-        let d = Vector6::new(rot.x, rot.y, rot.z, trans.x, trans.y, trans.z);
-        let nees = estimate
-            .gaussian
-            .cov()
-            .try_inverse()
-            .map(|inv| (d.transpose() * inv * d)[0]);
+        let nees = nees_of(&truth);
         record.true_error_m = Some(trans.norm());
         record.true_error_rad = Some(rot.norm());
         record.true_nees = nees;
@@ -332,7 +342,7 @@ fn conclude(
     if estimate.is_contradictory() {
         return Ok(StepOutcome::MeasurementInconsistent {
             detail: format!(
-                "{} of the {} touches of `{name}` are more than {OUTLIER_SIGMAS}σ from the best pose: the touches contradict each other (a wrong contact misled the plan, or the part is not the box declared)",
+                "{} of the {} touches of `{name}` are more than {OUTLIER_SIGMAS}σ from the best pose: the touches contradict each other (a wrong contact misled the plan, or the part is not the shape declared)",
                 estimate.outliers(),
                 readings.len()
             ),
@@ -345,17 +355,27 @@ fn conclude(
     Ok(StepOutcome::Ok)
 }
 
-/// The highest point (base z) of any part believed in the base, at 3σ.
-fn safe_height(ctx: &Context<'_>, prior: &CorrelatedPose, size: &Vector3<f64>) -> f64 {
-    let top = |mean: &Isometry3<f64>, size: &Vector3<f64>, sigma_z: f64| {
-        highest_corner(mean, &(size / 2.0)) + 3.0 * sigma_z
+/// The highest point (base z) of any part believed in the base, at 3σ:
+/// the touched part (`part`, believed `prior`) and every other.
+fn safe_height(ctx: &Context<'_>, part: usize, prior: &CorrelatedPose) -> f64 {
+    // The solid's highest point at `mean`, and its pins above that.
+    let top = |i: usize, mean: &Isometry3<f64>, sigma_z: f64| {
+        let up = mean.rotation.inverse() * Vector3::z();
+        let highest = (mean * Point3::from(ctx.shapes[i].support(&up))).z;
+        let pins = ctx.geometry[i]
+            .features
+            .iter()
+            .filter(|f| f.shape == FeatureShape::Pin)
+            .map(|f| f.length)
+            .fold(0.0, f64::max);
+        highest + 3.0 * sigma_z + pins
     };
-    let mut highest = top(prior.mean(), size, prior.cov()[(5, 5)].sqrt() + 1e-3);
+    let mut highest = top(part, prior.mean(), prior.cov()[(5, 5)].sqrt() + 1e-3);
     for (other, belief) in ctx.store.iter() {
         if belief.frame != Frame::Base {
             continue;
         }
-        let Some(g) = ctx.geometry.iter().find(|g| &g.name == other) else {
+        let Some(i) = ctx.geometry.iter().position(|g| &g.name == other) else {
             continue;
         };
         let (mean, sz) = match &belief.representation {
@@ -365,14 +385,7 @@ fn safe_height(ctx: &Context<'_>, prior: &CorrelatedPose, size: &Vector3<f64>) -
                 Err(_) => continue,
             },
         };
-        // Pins stand above the box.
-        let pins = g
-            .features
-            .iter()
-            .filter(|f| f.shape == FeatureShape::Pin)
-            .map(|f| f.length)
-            .fold(0.0, f64::max);
-        highest = highest.max(top(&mean, &g.size, sz + 1e-3) + pins);
+        highest = highest.max(top(i, &mean, sz + 1e-3));
     }
     highest
 }

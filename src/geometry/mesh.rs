@@ -181,11 +181,18 @@ impl Mesh {
     /// the outward direction of that distance's gradient: the face's normal
     /// on a face, the direction from the nearest edge or corner beyond it.
     pub fn signed_distance(&self, point: &Vector3<f64>) -> (f64, Vector3<f64>) {
+        let (distance, normal, _) = self.signed_distance_on(point);
+        (distance, normal)
+    }
+
+    /// [`Mesh::signed_distance`] and the triangle the nearest point is on.
+    pub fn signed_distance_on(&self, point: &Vector3<f64>) -> (f64, Vector3<f64>, usize) {
         let (projection, _) = self.bvh.project_local_point_and_get_feature(to_p(point));
+        let triangle = projection.subshape as usize;
         let nearest = from_p(projection.point);
         let face = self
             .triangles
-            .get(projection.subshape as usize)
+            .get(triangle)
             .map(|t| {
                 let [a, b, c] = self.corners(t);
                 (b - a).cross(&(c - a)).normalize()
@@ -195,14 +202,14 @@ impl Mesh {
         let away = point - nearest;
         let distance = away.norm();
         if distance < 1e-12 {
-            return (0.0, face);
+            return (0.0, face, triangle);
         }
         let normal = away / distance * sign;
         // On a face the gradient is the face's normal; keep its exact value.
         if normal.dot(&face) > 1.0 - 1e-9 {
-            (away.dot(&face), face)
+            (away.dot(&face), face, triangle)
         } else {
-            (sign * distance, normal)
+            (sign * distance, normal, triangle)
         }
     }
 

@@ -8,6 +8,7 @@
 //! module of the crate (nalgebra and parry only), and never reads a file:
 //! the caller hands it bytes.
 
+pub mod faces;
 pub mod features;
 pub mod mesh;
 pub mod stable;

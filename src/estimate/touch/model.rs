@@ -1,8 +1,12 @@
-//! The proximity model: a touch reading's distance from the box's faces
-//! (edge-aware), misses as evidence, the outlier floor.
+//! The proximity model: a touch reading's distance from the part's faces
+//! (edge-aware), misses as evidence, the outlier floor. A box answers in
+//! closed form; a mesh through its BVH and its planar faces.
 
+use crate::geometry::faces::{Landing, PlanarFace, PlanarFaces};
+use crate::geometry::mesh::Mesh;
 use nalgebra::{Isometry3, Point3, Unit, Vector3};
 use serde::Serialize;
+use std::sync::Arc;
 
 /// The faces of a box, by index: `+x, −x, +y, −y, +z, −z`.
 pub const FACE_NAMES: [&str; 6] = ["+x", "-x", "+y", "-y", "+z", "-z"];
@@ -12,7 +16,7 @@ pub(super) fn face_axis(f: usize) -> (usize, f64) {
     (f / 2, if f % 2 == 0 { 1.0 } else { -1.0 })
 }
 
-/// The outward normal of face `f` in the part frame.
+/// The outward normal of face `f` of a box in the part frame.
 ///
 /// ```
 /// use nalgebra::Vector3;
@@ -26,12 +30,153 @@ pub fn face_normal(f: usize) -> Vector3<f64> {
     u
 }
 
-/// The probe, the part's box and the noise of a reading, as the estimator
-/// models them.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+/// The solid a probe touches, in the part's frame.
+#[derive(Debug, Clone, PartialEq)]
+pub enum TouchShape {
+    /// A box centred on the frame, with these half side lengths (m).
+    Box(Vector3<f64>),
+    /// A closed mesh and its planar faces.
+    Mesh(Arc<TouchMesh>),
+}
+
+/// A mesh as the probe meets it: the surface (signed distance through the
+/// BVH) and its planar faces (the faces a touch is planned on).
+#[derive(Debug, Clone, PartialEq)]
+pub struct TouchMesh {
+    mesh: Arc<Mesh>,
+    faces: PlanarFaces,
+    /// The highest vertex of the mesh along each of the part's directions
+    /// is found among these: its convex hull's corners would do, all of
+    /// them are kept for simplicity.
+    vertices: Vec<Vector3<f64>>,
+    /// Per face, the points a touch may be planned on and their room to
+    /// the face's outline.
+    candidates: Vec<Vec<Landing>>,
+}
+
+/// A mesh face's candidate touches: the points of a grid this fine over
+/// its extent that fall on it.
+const MESH_GRID: usize = 9;
+
+impl TouchMesh {
+    /// The mesh's planar faces and their candidate touches, found once.
+    pub fn new(mesh: Arc<Mesh>) -> TouchMesh {
+        let faces = PlanarFaces::of(&mesh);
+        let vertices = mesh.vertices().to_vec();
+        let candidates = faces
+            .faces()
+            .iter()
+            .map(|face| face.grid(MESH_GRID, 0.0))
+            .collect();
+        TouchMesh {
+            mesh,
+            faces,
+            vertices,
+            candidates,
+        }
+    }
+
+    /// The planar faces.
+    pub fn faces(&self) -> &[PlanarFace] {
+        self.faces.faces()
+    }
+
+    /// Face `f`'s candidate touches (part frame) and their room.
+    pub fn candidates(&self, f: usize) -> &[Landing] {
+        self.candidates.get(f).map_or(&[], |c| c.as_slice())
+    }
+}
+
+impl Serialize for TouchShape {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeStruct;
+        let mut out = serializer.serialize_struct("TouchShape", 3)?;
+        match self {
+            TouchShape::Box(half) => {
+                out.serialize_field("kind", "box")?;
+                out.serialize_field("half_extents_m", &[half.x, half.y, half.z])?;
+                out.skip_field("faces")?;
+            }
+            TouchShape::Mesh(mesh) => {
+                out.serialize_field("kind", "mesh")?;
+                out.serialize_field("triangles", &mesh.mesh.triangles().len())?;
+                out.serialize_field("faces", &mesh.faces().len())?;
+            }
+        }
+        out.end()
+    }
+}
+
+impl TouchShape {
+    /// How many faces a touch can be planned on.
+    pub fn face_count(&self) -> usize {
+        match self {
+            TouchShape::Box(_) => 6,
+            TouchShape::Mesh(mesh) => mesh.faces().len(),
+        }
+    }
+
+    /// The outward normal of face `f` (part frame).
+    pub fn face_outward(&self, f: usize) -> Vector3<f64> {
+        match self {
+            TouchShape::Box(_) => face_normal(f),
+            TouchShape::Mesh(mesh) => mesh.faces().get(f).map_or_else(Vector3::z, |p| p.normal),
+        }
+    }
+
+    /// Face `f`'s name in a trace: a box's by its axis (`+x`), a mesh's
+    /// by its index among the planar faces (`face 3`).
+    pub fn face_name(&self, f: usize) -> String {
+        match self {
+            TouchShape::Box(_) => FACE_NAMES.get(f).copied().unwrap_or("?").to_string(),
+            TouchShape::Mesh(_) => format!("face {f}"),
+        }
+    }
+
+    /// The highest point (base z) of the solid at `pose`.
+    pub fn highest(&self, pose: &Isometry3<f64>) -> f64 {
+        match self {
+            TouchShape::Box(half) => super::highest_corner(pose, half),
+            TouchShape::Mesh(mesh) => mesh
+                .vertices
+                .iter()
+                .map(|v| (pose * Point3::from(*v)).z)
+                .fold(f64::NEG_INFINITY, f64::max),
+        }
+    }
+
+    /// Whether every size is positive and finite.
+    pub(super) fn is_valid(&self) -> bool {
+        match self {
+            TouchShape::Box(half) => half.iter().all(|v| v.is_finite() && *v > 0.0),
+            TouchShape::Mesh(mesh) => !mesh.faces().is_empty(),
+        }
+    }
+
+    /// The face on which `point` (part frame) lies, with its outward
+    /// normal within 1° of `axis`.
+    pub fn face_at(&self, point: &Vector3<f64>, axis: &Vector3<f64>) -> Option<usize> {
+        let aligned = 1f64.to_radians().cos();
+        match self {
+            TouchShape::Box(half) => (0..6).find(|&f| {
+                let (i, sign) = face_axis(f);
+                face_normal(f).dot(axis) > aligned && (sign * point[i] - half[i]).abs() < 1e-6
+            }),
+            TouchShape::Mesh(mesh) => mesh.faces().iter().position(|face| {
+                face.normal.dot(axis) > aligned
+                    && (face.normal.dot(point) - face.offset).abs() < 1e-6
+                    && face.covers(point)
+            }),
+        }
+    }
+}
+
+/// The probe, the part's solid and the noise of a reading, as the
+/// estimator models them.
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ProximityModel {
-    /// Half the box's side lengths (m).
-    pub half_extents: Vector3<f64>,
+    /// The part's solid.
+    pub shape: TouchShape,
     /// The probe tip's radius (m).
     pub tip_radius: f64,
     /// σ_p: of a reading's position along the face normal (m).
@@ -64,32 +209,53 @@ pub enum TouchReading {
 }
 
 impl ProximityModel {
-    /// The squared distance `D²` of a contact reading from face `f` of the
-    /// part at `part_from_base` (the inverse of its pose).
+    /// The squared distance `D²` of a contact reading (`c`, `n` in the
+    /// part frame) from face `f`, and its four scaled residuals.
     pub(super) fn face_distance2(
         &self,
         f: usize,
         c: &Vector3<f64>,
         n: &Vector3<f64>,
     ) -> (f64, [f64; 4]) {
-        let (axis, sign) = face_axis(f);
-        let h = &self.half_extents;
-        let (j, k) = ((axis + 1) % 3, (axis + 2) % 3);
-        // The closest point of the face (a rectangle) to the tip's centre.
-        let mut q = *c;
-        q[axis] = sign * h[axis];
-        q[j] = c[j].clamp(-h[j], h[j]);
-        q[k] = c[k].clamp(-h[k], h[k]);
-        let v = c - q;
-        let over_face = q[j] == c[j] && q[k] == c[k];
-        let u = face_normal(f);
-        // Over the face the tip's centre lies r out along its normal (or
-        // less, pressed in); past an edge it lies r from the edge, and the
-        // contact normal points from the edge to it.
-        let (gap, expected) = if over_face || v.norm() < 1e-12 {
-            (sign * c[axis] - h[axis] - self.tip_radius, u)
-        } else {
-            (v.norm() - self.tip_radius, v.normalize())
+        let (gap, expected) = match &self.shape {
+            TouchShape::Box(h) => {
+                let (axis, sign) = face_axis(f);
+                let (j, k) = ((axis + 1) % 3, (axis + 2) % 3);
+                // The closest point of the face (a rectangle) to the tip's
+                // centre.
+                let mut q = *c;
+                q[axis] = sign * h[axis];
+                q[j] = c[j].clamp(-h[j], h[j]);
+                q[k] = c[k].clamp(-h[k], h[k]);
+                let v = c - q;
+                let over_face = q[j] == c[j] && q[k] == c[k];
+                // Over the face the tip's centre lies r out along its
+                // normal (or less, pressed in); past an edge it lies r from
+                // the edge, and the contact normal points from the edge to
+                // it.
+                if over_face || v.norm() < 1e-12 {
+                    (sign * c[axis] - h[axis] - self.tip_radius, face_normal(f))
+                } else {
+                    (v.norm() - self.tip_radius, v.normalize())
+                }
+            }
+            TouchShape::Mesh(mesh) => {
+                let Some(face) = mesh.faces().get(f) else {
+                    return (f64::INFINITY, [f64::INFINITY; 4]);
+                };
+                // The same on a polygon: over the face by its plane, past
+                // its outline from the outline's nearest point.
+                let v = c - face.nearest(c);
+                let sideways = v - face.normal * v.dot(&face.normal);
+                if sideways.norm() < 1e-12 || v.norm() < 1e-12 {
+                    (
+                        face.normal.dot(c) - face.offset - self.tip_radius,
+                        face.normal,
+                    )
+                } else {
+                    (v.norm() - self.tip_radius, v.normalize())
+                }
+            }
         };
         let dn = n - expected;
         let r = [
@@ -101,13 +267,49 @@ impl ProximityModel {
         (r.iter().map(|v| v * v).sum(), r)
     }
 
+    /// A contact's residuals against the nearest point of a mesh's
+    /// surface (any face, edge or corner), and the face it is on.
+    fn mesh_distance2(
+        mesh: &TouchMesh,
+        model: &ProximityModel,
+        c: &Vector3<f64>,
+        n: &Vector3<f64>,
+    ) -> (usize, f64, [f64; 4]) {
+        let (distance, gradient, triangle) = mesh.mesh.signed_distance_on(c);
+        let dn = n - gradient;
+        let r = [
+            (distance - model.tip_radius) / model.sigma_position,
+            dn.x / model.sigma_normal,
+            dn.y / model.sigma_normal,
+            dn.z / model.sigma_normal,
+        ];
+        let face = mesh.faces.face_of_triangle(triangle).unwrap_or(0);
+        (face, r.iter().map(|v| v * v).sum(), r)
+    }
+
+    /// The best-explaining face of a contact (part frame), its `D²` and
+    /// residuals: a box's least over its six faces, a mesh's at the
+    /// surface's nearest point.
+    fn nearest_face2(&self, c: &Vector3<f64>, n: &Vector3<f64>) -> (usize, f64, [f64; 4]) {
+        match &self.shape {
+            TouchShape::Box(_) => (0..6)
+                .map(|f| {
+                    let (d2, r) = self.face_distance2(f, c, n);
+                    (f, d2, r)
+                })
+                .min_by(|a, b| a.1.total_cmp(&b.1))
+                .unwrap_or((0, f64::INFINITY, [0.0; 4])),
+            TouchShape::Mesh(mesh) => Self::mesh_distance2(mesh, self, c, n),
+        }
+    }
+
     /// The face that best explains a contact at `centre` with `normal`
     /// (base frame) if the part is at `pose`, and its `D²`.
     ///
     /// ```
     /// use nalgebra::{Isometry3, Point3, Vector3, Unit};
-    /// use sigmatask::estimate::touch::ProximityModel;
-    /// let model = ProximityModel { half_extents: Vector3::new(0.01, 0.02, 0.03), tip_radius: 0.002,
+    /// use sigmatask::estimate::touch::{ProximityModel, TouchShape};
+    /// let model = ProximityModel { shape: TouchShape::Box(Vector3::new(0.01, 0.02, 0.03)), tip_radius: 0.002,
     ///     sigma_position: 1e-4, sigma_normal: 0.1, outlier_distance: 4.0 };
     /// // The tip resting on the top face: distance zero from face +z (4).
     /// let (face, d2) = model.contact_distance2(&Isometry3::identity(),
@@ -124,19 +326,22 @@ impl ProximityModel {
         let inverse = pose.inverse();
         let c = (inverse * centre).coords;
         let n = inverse.rotation * normal.into_inner();
-        (0..6)
-            .map(|f| (f, self.face_distance2(f, &c, &n).0))
-            .min_by(|a, b| a.1.total_cmp(&b.1))
-            .unwrap_or((0, f64::INFINITY))
+        let (face, d2, _) = self.nearest_face2(&c, &n);
+        (face, d2)
     }
 
     /// How deep (m) the tip, swept from `from` to `to`, would have entered
-    /// the box at `pose`; zero when it passes clear.
+    /// the solid at `pose`; zero when it passes clear. A box's in closed
+    /// form; a mesh's from its signed distance sampled along the sweep
+    /// every quarter of the tip's radius and refined around the deepest
+    /// sample (the distance is 1-Lipschitz: a sampled depth is short of
+    /// the true one by at most an eighth of the radius, and a sweep that
+    /// passes clear reads zero).
     ///
     /// ```
     /// use nalgebra::{Isometry3, Point3, Vector3};
-    /// use sigmatask::estimate::touch::ProximityModel;
-    /// let model = ProximityModel { half_extents: Vector3::new(0.01, 0.01, 0.01), tip_radius: 0.001,
+    /// use sigmatask::estimate::touch::{ProximityModel, TouchShape};
+    /// let model = ProximityModel { shape: TouchShape::Box(Vector3::new(0.01, 0.01, 0.01)), tip_radius: 0.001,
     ///     sigma_position: 1e-4, sigma_normal: 0.1, outlier_distance: 4.0 };
     /// let through = model.miss_depth(&Isometry3::identity(), &Point3::new(-0.1, 0.0, 0.0), &Point3::new(0.1, 0.0, 0.0));
     /// assert!((through - 0.011).abs() < 1e-6);
@@ -147,7 +352,10 @@ impl ProximityModel {
         let inverse = pose.inverse();
         let a = (inverse * from).coords;
         let b = (inverse * to).coords;
-        let h = self.half_extents.add_scalar(self.tip_radius);
+        let h = match &self.shape {
+            TouchShape::Box(half) => half.add_scalar(self.tip_radius),
+            TouchShape::Mesh(mesh) => return self.mesh_miss_depth(mesh, &a, &b),
+        };
         // The depth inside the (inflated) box is concave along the segment:
         // a ternary search finds its largest value.
         let depth = |t: f64| {
@@ -172,6 +380,36 @@ impl ProximityModel {
             .max(0.0)
     }
 
+    fn mesh_miss_depth(&self, mesh: &TouchMesh, a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
+        let r = self.tip_radius;
+        let depth = |t: f64| r - mesh.mesh.signed_distance(&(a + (b - a) * t)).0;
+        let length = (b - a).norm();
+        let steps = ((length / (0.25 * r)).ceil() as usize).clamp(1, 10_000);
+        let (best, deepest) = (0..=steps)
+            .map(|i| {
+                let t = i as f64 / steps as f64;
+                (t, depth(t))
+            })
+            .max_by(|x, y| x.1.total_cmp(&y.1))
+            .unwrap_or((0.0, f64::NEG_INFINITY));
+        if deepest <= 0.0 {
+            return 0.0;
+        }
+        // Golden-section refinement within the deepest sample's neighbours.
+        let h = 1.0 / steps as f64;
+        let (mut lo, mut hi) = ((best - h).max(0.0), (best + h).min(1.0));
+        let g = (5f64.sqrt() - 1.0) / 2.0;
+        for _ in 0..30 {
+            let (m1, m2) = (hi - g * (hi - lo), lo + g * (hi - lo));
+            if depth(m1) < depth(m2) {
+                lo = m1;
+            } else {
+                hi = m2;
+            }
+        }
+        deepest.max(depth(0.5 * (lo + hi))).max(0.0)
+    }
+
     /// `D²` of one reading at `pose`.
     pub(super) fn reading_distance2(&self, pose: &Isometry3<f64>, reading: &TouchReading) -> f64 {
         match reading {
@@ -191,8 +429,8 @@ impl ProximityModel {
     ///
     /// ```
     /// use nalgebra::{Isometry3, Point3, Vector3, Unit};
-    /// use sigmatask::estimate::touch::{ProximityModel, TouchReading};
-    /// let model = ProximityModel { half_extents: Vector3::new(0.01, 0.02, 0.03), tip_radius: 0.002,
+    /// use sigmatask::estimate::touch::{ProximityModel, TouchReading, TouchShape};
+    /// let model = ProximityModel { shape: TouchShape::Box(Vector3::new(0.01, 0.02, 0.03)), tip_radius: 0.002,
     ///     sigma_position: 1e-4, sigma_normal: 0.1, outlier_distance: 4.0 };
     /// let on_top = TouchReading::Contact { centre: Point3::new(0.0, 0.0, 0.032), normal: Unit::new_normalize(Vector3::z()) };
     /// let here = model.log_likelihood(&Isometry3::identity(), &[on_top], 1.0);
@@ -239,11 +477,7 @@ impl ProximityModel {
                     let n = inverse.rotation * normal.into_inner();
                     let r = match faces.and_then(|f| f.get(i)) {
                         Some(&f) => self.face_distance2(f, &c, &n).1,
-                        None => (0..6)
-                            .map(|f| self.face_distance2(f, &c, &n))
-                            .min_by(|a, b| a.0.total_cmp(&b.0))
-                            .map(|(_, r)| r)
-                            .unwrap_or([0.0; 4]),
+                        None => self.nearest_face2(&c, &n).2,
                     };
                     out.extend(r.iter().map(|v| v * s));
                 }

@@ -105,14 +105,15 @@ pub(super) fn approach_direction(n: &Vector3<f64>) -> Vector3<f64> {
 }
 
 /// The linearised point-on-plane reading of touching `point` (part frame)
-/// on face `f` of the part at `mean`: `H` with `δd = H ξ` for the left
+/// on the face whose outward normal is `outward` (part frame) of the part
+/// at `mean`: `H` with `δd = H ξ` for the left
 /// perturbation `ξ = [δR; δt]`, and the face's normal in the base.
 pub(super) fn plane_jacobian(
     mean: &Isometry3<f64>,
-    f: usize,
+    outward: &Vector3<f64>,
     point: &Point3<f64>,
 ) -> (Vector6<f64>, Vector3<f64>) {
-    let n = mean.rotation * face_normal(f);
+    let n = mean.rotation * outward;
     let a = mean.rotation * point.coords;
     let an = a.cross(&n);
     (Vector6::new(an.x, an.y, an.z, n.x, n.y, n.z), n)
@@ -130,10 +131,10 @@ pub(super) fn plane_jacobian(
 /// ```
 /// use nalgebra::{Isometry3, Matrix6, Vector3};
 /// use sigmatask::belief::CorrelatedPose;
-/// use sigmatask::estimate::touch::{plan_touch, ProximityModel, TouchSetting};
-/// let model = ProximityModel { half_extents: Vector3::new(0.03, 0.02, 0.015), tip_radius: 0.002,
+/// use sigmatask::estimate::touch::{plan_touch, ProximityModel, TouchSetting, TouchShape};
+/// let model = ProximityModel { shape: TouchShape::Box(Vector3::new(0.03, 0.02, 0.015)), tip_radius: 0.002,
 ///     sigma_position: 1e-4, sigma_normal: 0.1, outlier_distance: 4.0 };
-/// let setting = TouchSetting { model, keepouts: vec![], table_z: 0.0, reach: 0.05, clearance: 0.003, stand_out: 0.0 };
+/// let setting = TouchSetting { model: model.clone(), keepouts: vec![], table_z: 0.0, reach: 0.05, clearance: 0.003, stand_out: 0.0 };
 /// let belief = CorrelatedPose::new(Isometry3::translation(0.5, 0.0, 0.015), Matrix6::identity() * 1e-6).unwrap();
 /// let plan = plan_touch(&belief, &setting, &[]).unwrap();
 /// assert_ne!(plan.face, 5, "never the face on the table");
@@ -156,125 +157,192 @@ pub(super) fn plan_judged(
     let model = &setting.model;
     let mean = belief.mean();
     let cov = belief.cov();
-    let h = model.half_extents;
     let r = model.tip_radius;
-    let top = highest_corner(mean, &h) + setting.stand_out;
+    let top = model.shape.highest(mean) + setting.stand_out;
     let mut best: Option<TouchPlan> = None;
     let mut best_expected = f64::NEG_INFINITY;
-    const GRID: usize = 7;
-    for f in 0..6 {
-        let (axis, sign) = face_axis(f);
-        let n_base = mean.rotation * face_normal(f);
+    for f in 0..model.shape.face_count() {
+        let outward = model.shape.face_outward(f);
+        let n_base = mean.rotation * outward;
         if n_base.z < -0.5 {
             continue;
         }
-        let (j, k) = ((axis + 1) % 3, (axis + 2) % 3);
-        for a in 0..GRID {
-            for b in 0..GRID {
-                let frac = |i: usize| -0.9 + 1.8 * i as f64 / (GRID - 1) as f64;
-                let mut p = Vector3::zeros();
-                p[axis] = sign * h[axis];
-                p[j] = frac(a) * h[j];
-                p[k] = frac(b) * h[k];
-                let point = Point3::from(p);
-                let (row, n) = plane_jacobian(mean, f, &point);
-                // The 3σ displacement of the landing point, in the base.
-                let a_vec = mean.rotation * point.coords;
-                let mut jp = nalgebra::Matrix3x6::zeros();
-                jp.fixed_view_mut::<3, 3>(0, 0)
-                    .copy_from(&(-so3::hat(&a_vec)));
-                jp.fixed_view_mut::<3, 3>(0, 3)
-                    .copy_from(&nalgebra::Matrix3::identity());
-                let point_cov = jp * cov * jp.transpose();
-                let three_sigma = 3.0 * point_cov.symmetric_eigenvalues().amax().max(0.0).sqrt();
-                // How far the landing point may stray along each of the
-                // face's axes, and in its plane at worst.
-                let sigma_along = |axis: usize| {
-                    let mut e = Vector3::zeros();
-                    e[axis] = 1.0;
-                    let e = mean.rotation * e;
-                    (e.transpose() * point_cov * e)[0].max(1e-18).sqrt()
-                };
-                let plane = nalgebra::Matrix3::identity() - n * n.transpose();
-                let in_plane = (plane * point_cov * plane)
-                    .symmetric_eigenvalues()
-                    .amax()
-                    .max(1e-18)
-                    .sqrt();
-                // Room to the face's edges and keep-outs, in σ, and the
-                // chance that the tip lands on the face.
-                let spare = r + 1e-3;
-                let sj = (h[j] - p[j].abs() - spare) / sigma_along(j);
-                let sk = (h[k] - p[k].abs() - spare) / sigma_along(k);
-                let mut safety = sj.min(sk);
-                let mut hit = (1.0 - 2.0 * upper_tail(sj)) * (1.0 - 2.0 * upper_tail(sk));
-                let variance = (row.transpose() * cov * row)[0];
-                let along = variance.max(0.0).sqrt() * 3.0 + setting.clearance;
-                // The approach: straight down onto a face that looks up,
-                // level onto one that looks sideways, along the believed
-                // normal otherwise (and then its start lies this far
-                // sideways of its end).
-                let approach = approach_direction(&n);
-                let lean = along * (1.0 - approach.dot(&n).powi(2)).max(0.0).sqrt();
-                let mut blocked = false;
-                for o in setting.keepouts.iter().filter(|o| o.face == f) {
-                    let mut d = point.coords - o.centre.coords;
-                    d[axis] = 0.0;
-                    let room = d.norm() - o.radius - spare;
-                    if o.solid {
-                        blocked |= room - lean < 3.0 * in_plane;
-                    } else {
-                        let so = room / in_plane;
-                        safety = safety.min(so);
-                        hit *= 1.0 - upper_tail(so);
-                    }
+        for (point, room) in candidates(&model.shape, f) {
+            let (row, n) = plane_jacobian(mean, &outward, &point);
+            // The 3σ displacement of the landing point, in the base.
+            let a_vec = mean.rotation * point.coords;
+            let mut jp = nalgebra::Matrix3x6::zeros();
+            jp.fixed_view_mut::<3, 3>(0, 0)
+                .copy_from(&(-so3::hat(&a_vec)));
+            jp.fixed_view_mut::<3, 3>(0, 3)
+                .copy_from(&nalgebra::Matrix3::identity());
+            let point_cov = jp * cov * jp.transpose();
+            let three_sigma = 3.0 * point_cov.symmetric_eigenvalues().amax().max(0.0).sqrt();
+            // How far the landing point may stray along each of the
+            // face's axes, and in its plane at worst.
+            let sigma_along = |axis: usize| {
+                let mut e = Vector3::zeros();
+                e[axis] = 1.0;
+                let e = mean.rotation * e;
+                (e.transpose() * point_cov * e)[0].max(1e-18).sqrt()
+            };
+            let plane = nalgebra::Matrix3::identity() - n * n.transpose();
+            let in_plane = (plane * point_cov * plane)
+                .symmetric_eigenvalues()
+                .amax()
+                .max(1e-18)
+                .sqrt();
+            // Room to the face's edges and keep-outs, in σ, and the chance
+            // that the tip lands on the face: a box's along each of its
+            // face's axes, a mesh face's towards its outline's nearest
+            // point.
+            let spare = r + 1e-3;
+            let (mut safety, mut hit) = match room {
+                Room::Rectangle([(j, rj), (k, rk)]) => {
+                    let sj = (rj - spare) / sigma_along(j);
+                    let sk = (rk - spare) / sigma_along(k);
+                    (
+                        sj.min(sk),
+                        (1.0 - 2.0 * upper_tail(sj)) * (1.0 - 2.0 * upper_tail(sk)),
+                    )
                 }
-                if blocked {
+                Room::Outline(room, towards) => {
+                    let e = mean.rotation * towards;
+                    let sigma = (e.transpose() * point_cov * e)[0].max(1e-18).sqrt();
+                    let s = (room - spare) / sigma;
+                    (s, 1.0 - 2.0 * upper_tail(s))
+                }
+            };
+            let variance = (row.transpose() * cov * row)[0];
+            let along = variance.max(0.0).sqrt() * 3.0 + setting.clearance;
+            // The approach: straight down onto a face that looks up, level
+            // onto one that looks sideways, along the believed normal
+            // otherwise (and then its start lies this far sideways of its
+            // end).
+            let approach = approach_direction(&n);
+            let lean = along * (1.0 - approach.dot(&n).powi(2)).max(0.0).sqrt();
+            let mut blocked = false;
+            for o in setting.keepouts.iter().filter(|o| o.face == f) {
+                let d = point.coords - o.centre.coords;
+                let d = d - outward * d.dot(&outward);
+                let room = d.norm() - o.radius - spare;
+                if o.solid {
+                    blocked |= room - lean < 3.0 * in_plane;
+                } else {
+                    let so = room / in_plane;
+                    safety = safety.min(so);
+                    hit *= 1.0 - upper_tail(so);
+                }
+            }
+            if blocked {
+                continue;
+            }
+            if safety < 1.0 {
+                continue;
+            }
+            let target = mean * point + n * r;
+            // The table, and the hand above a side touch.
+            if n.z < 0.5 {
+                if target.z - r - three_sigma - 2e-3 < setting.table_z {
                     continue;
                 }
-                if safety < 1.0 {
+                if top + three_sigma + 2e-3 - target.z > setting.reach {
                     continue;
                 }
-                let target = mean * point + n * r;
-                // The table, and the hand above a side touch.
-                if n.z < 0.5 {
-                    if target.z - r - three_sigma - 2e-3 < setting.table_z {
+            }
+            // Earlier touches on this face.
+            let spacing = match &model.shape {
+                TouchShape::Box(h) => {
+                    let (axis, _) = face_axis(f);
+                    0.25 * h[(axis + 1) % 3].min(h[(axis + 2) % 3])
+                }
+                TouchShape::Mesh(mesh) => 0.25 * mesh.faces()[f].half_size(),
+            };
+            if done
+                .iter()
+                .any(|d| d.face == f && (d.point_in_part - point).norm() < spacing)
+            {
+                continue;
+            }
+            // Judged with a reading σ of at least 0.5 mm, a direction one
+            // touch has found still gains from a second, so extra touches
+            // spread over the directions and make each one checkable
+            // against another (a wrong contact stands out).
+            let judged = model.sigma_position.max(PLANNING_SIGMA);
+            let judged_variance = (row.transpose() * judge * row)[0];
+            let information = 0.5 * (1.0 + judged_variance / (judged * judged)).ln();
+            // The expected information: a miss tells little.
+            let expected = information * hit.max(0.0);
+            if best.is_none_or(|_| expected > best_expected + 1e-12) {
+                let start = target - approach * (along / approach.dot(&-n).max(0.5));
+                // A mesh need not be convex: the tip's way there (down
+                // from above the part, then along the approach to just
+                // short of the face) must clear it at the mean.
+                if let TouchShape::Mesh(_) = &model.shape {
+                    let above = Point3::new(start.x, start.y, start.z.max(top + 0.02));
+                    let short = target - approach * 0.5e-3;
+                    if model.miss_depth(mean, &above, &start) > 0.0
+                        || model.miss_depth(mean, &start, &short) > 0.0
+                    {
                         continue;
                     }
-                    if top + three_sigma + 2e-3 - target.z > setting.reach {
-                        continue;
-                    }
                 }
-                // Earlier touches on this face.
-                if done.iter().any(|d| {
-                    d.face == f && (d.point_in_part - point).norm() < 0.25 * h[j].min(h[k])
-                }) {
-                    continue;
-                }
-                // Judged with a reading σ of at least 0.5 mm, a direction
-                // one touch has found still gains from a second, so extra
-                // touches spread over the directions and make each one
-                // checkable against another (a wrong contact stands out).
-                let judged = model.sigma_position.max(PLANNING_SIGMA);
-                let judged_variance = (row.transpose() * judge * row)[0];
-                let information = 0.5 * (1.0 + judged_variance / (judged * judged)).ln();
-                // The expected information: a miss tells little.
-                let expected = information * hit.max(0.0);
-                if best.is_none_or(|_| expected > best_expected + 1e-12) {
-                    best_expected = expected;
-                    best = Some(TouchPlan {
-                        face: f,
-                        point_in_part: point,
-                        start: target - approach * (along / approach.dot(&-n).max(0.5)),
-                        direction: Unit::new_normalize(approach),
-                        travel: 2.0 * along / approach.dot(&-n).max(0.5),
-                        information,
-                    });
-                }
+                best_expected = expected;
+                best = Some(TouchPlan {
+                    face: f,
+                    point_in_part: point,
+                    start,
+                    direction: Unit::new_normalize(approach),
+                    travel: 2.0 * along / approach.dot(&-n).max(0.5),
+                    information,
+                });
             }
         }
     }
     best
+}
+
+/// A candidate's room to the edges of its face (m).
+enum Room {
+    /// On a box's face: to the edges along each of the face's two axes
+    /// (axis index, room).
+    Rectangle([(usize, f64); 2]),
+    /// On a mesh's face: to its outline, and the direction it is nearest
+    /// in (part frame).
+    Outline(f64, Vector3<f64>),
+}
+
+/// The points of face `f` a touch may be planned on, with their room: a
+/// box face's 7 × 7 grid from −0.9 to 0.9 of its half sides; a mesh
+/// face's grid over its extent, the points on it.
+fn candidates(shape: &TouchShape, f: usize) -> Vec<(Point3<f64>, Room)> {
+    match shape {
+        TouchShape::Box(h) => {
+            const GRID: usize = 7;
+            let (axis, sign) = face_axis(f);
+            let (j, k) = ((axis + 1) % 3, (axis + 2) % 3);
+            let frac = |i: usize| -0.9 + 1.8 * i as f64 / (GRID - 1) as f64;
+            let mut out = Vec::with_capacity(GRID * GRID);
+            for a in 0..GRID {
+                for b in 0..GRID {
+                    let mut p = Vector3::zeros();
+                    p[axis] = sign * h[axis];
+                    p[j] = frac(a) * h[j];
+                    p[k] = frac(b) * h[k];
+                    out.push((
+                        Point3::from(p),
+                        Room::Rectangle([(j, h[j] - p[j].abs()), (k, h[k] - p[k].abs())]),
+                    ));
+                }
+            }
+            out
+        }
+        TouchShape::Mesh(mesh) => mesh
+            .candidates(f)
+            .iter()
+            .map(|l| (Point3::from(l.point), Room::Outline(l.room, l.towards)))
+            .collect(),
+    }
 }
 
 /// The planning belief after a reading of `plan`: a Kalman step on the
@@ -286,10 +354,10 @@ pub(super) fn plan_judged(
 /// ```
 /// use nalgebra::{Isometry3, Matrix6, Point3, Vector3, Unit};
 /// use sigmatask::belief::CorrelatedPose;
-/// use sigmatask::estimate::touch::{plan_touch, update_plan_belief, ProximityModel, TouchReading, TouchSetting};
-/// let model = ProximityModel { half_extents: Vector3::new(0.03, 0.02, 0.015), tip_radius: 0.002,
+/// use sigmatask::estimate::touch::{plan_touch, update_plan_belief, ProximityModel, TouchReading, TouchSetting, TouchShape};
+/// let model = ProximityModel { shape: TouchShape::Box(Vector3::new(0.03, 0.02, 0.015)), tip_radius: 0.002,
 ///     sigma_position: 1e-4, sigma_normal: 0.1, outlier_distance: 4.0 };
-/// let setting = TouchSetting { model, keepouts: vec![], table_z: 0.0, reach: 0.05, clearance: 0.003, stand_out: 0.0 };
+/// let setting = TouchSetting { model: model.clone(), keepouts: vec![], table_z: 0.0, reach: 0.05, clearance: 0.003, stand_out: 0.0 };
 /// let belief = CorrelatedPose::new(Isometry3::translation(0.5, 0.0, 0.015), Matrix6::identity() * 1e-6).unwrap();
 /// let plan = plan_touch(&belief, &setting, &[]).unwrap();
 /// // The face was exactly where it was believed to be.
@@ -338,7 +406,11 @@ pub(super) fn contact_residual(
         return None;
     };
     let mean = belief.mean();
-    let (row, n) = plane_jacobian(mean, plan.face, &plan.point_in_part);
+    let (row, n) = plane_jacobian(
+        mean,
+        &model.shape.face_outward(plan.face),
+        &plan.point_in_part,
+    );
     let face_point = mean * plan.point_in_part;
     let innovation = n.dot(&(centre - face_point)) - model.tip_radius;
     let s = (row.transpose() * belief.cov() * row)[0]
@@ -354,10 +426,10 @@ pub(super) fn contact_residual(
 /// ```
 /// use nalgebra::{Isometry3, Matrix6, Vector3};
 /// use sigmatask::belief::CorrelatedPose;
-/// use sigmatask::estimate::touch::{innovation, plan_touch, ProximityModel, TouchReading, TouchSetting};
-/// let model = ProximityModel { half_extents: Vector3::new(0.03, 0.02, 0.015), tip_radius: 0.002,
+/// use sigmatask::estimate::touch::{innovation, plan_touch, ProximityModel, TouchReading, TouchSetting, TouchShape};
+/// let model = ProximityModel { shape: TouchShape::Box(Vector3::new(0.03, 0.02, 0.015)), tip_radius: 0.002,
 ///     sigma_position: 1e-4, sigma_normal: 0.1, outlier_distance: 4.0 };
-/// let setting = TouchSetting { model, keepouts: vec![], table_z: 0.0, reach: 0.05, clearance: 0.003, stand_out: 0.0 };
+/// let setting = TouchSetting { model: model.clone(), keepouts: vec![], table_z: 0.0, reach: 0.05, clearance: 0.003, stand_out: 0.0 };
 /// let belief = CorrelatedPose::new(Isometry3::translation(0.5, 0.0, 0.015), Matrix6::identity() * 1e-8).unwrap();
 /// let plan = plan_touch(&belief, &setting, &[]).unwrap();
 /// // The face was met 1 mm early along the approach: some 6σ.
@@ -385,7 +457,11 @@ pub(super) fn judged_update(
     model: &ProximityModel,
     plan: &TouchPlan,
 ) -> Matrix6<f64> {
-    let (row, _) = plane_jacobian(mean, plan.face, &plan.point_in_part);
+    let (row, _) = plane_jacobian(
+        mean,
+        &model.shape.face_outward(plan.face),
+        &plan.point_in_part,
+    );
     let judged = model.sigma_position.max(PLANNING_SIGMA);
     let s = (row.transpose() * judge * row)[0] + judged * judged;
     let gain = judge * row / s;

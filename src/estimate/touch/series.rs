@@ -43,7 +43,8 @@ impl Default for ScalingSeries {
 /// How one reading fits the estimate.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct ReadingFit {
-    /// The face it touched (an index into [`FACE_NAMES`]); `None` for a miss.
+    /// The face it touched (an index into the shape's faces:
+    /// [`FACE_NAMES`] for a box); `None` for a miss.
     pub face: Option<usize>,
     /// Its distance `D` at the estimate (σ).
     pub distance_sigmas: f64,
@@ -174,8 +175,8 @@ pub(super) fn in_ball<R: Rng + ?Sized>(radius: f64, rng: &mut R) -> Vector6<f64>
 /// use nalgebra::{Isometry3, Matrix6, Point3, Unit, Vector3, Vector6};
 /// use rand::SeedableRng;
 /// use sigmatask::belief::CorrelatedPose;
-/// use sigmatask::estimate::touch::{localize, ProximityModel, ScalingSeries, TouchReading};
-/// let model = ProximityModel { half_extents: Vector3::new(0.03, 0.02, 0.015), tip_radius: 0.002,
+/// use sigmatask::estimate::touch::{localize, ProximityModel, ScalingSeries, TouchReading, TouchShape};
+/// let model = ProximityModel { shape: TouchShape::Box(Vector3::new(0.03, 0.02, 0.015)), tip_radius: 0.002,
 ///     sigma_position: 1e-4, sigma_normal: 0.1, outlier_distance: 4.0 };
 /// let truth = Isometry3::translation(0.5, 0.0, 0.015);
 /// // Six touches, 3-2-1 on the top, the +x side and the +y side.
@@ -216,8 +217,8 @@ pub fn localize<R: Rng + ?Sized>(
 /// use nalgebra::{Isometry3, Matrix6, Point3, Unit, Vector3};
 /// use rand::SeedableRng;
 /// use sigmatask::belief::CorrelatedPose;
-/// use sigmatask::estimate::touch::{localize_from, ProximityModel, ScalingSeries, TouchReading};
-/// let model = ProximityModel { half_extents: Vector3::new(0.03, 0.02, 0.015), tip_radius: 0.002,
+/// use sigmatask::estimate::touch::{localize_from, ProximityModel, ScalingSeries, TouchReading, TouchShape};
+/// let model = ProximityModel { shape: TouchShape::Box(Vector3::new(0.03, 0.02, 0.015)), tip_radius: 0.002,
 ///     sigma_position: 1e-4, sigma_normal: 0.1, outlier_distance: 4.0 };
 /// let on_top = TouchReading::Contact { centre: Point3::new(0.0, 0.0, 0.017), normal: Unit::new_normalize(Vector3::z()) };
 /// let prior = CorrelatedPose::new(Isometry3::identity(), Matrix6::identity() * 1e-6).unwrap();
@@ -286,7 +287,7 @@ fn validate(readings: &[TouchReading], model: &ProximityModel) -> Result<(), Tou
         }
     }
     let good = |v: f64| v.is_finite() && v > 0.0;
-    if !(model.half_extents.iter().all(|v| good(*v))
+    if !(model.shape.is_valid()
         && good(model.tip_radius)
         && good(model.sigma_position)
         && good(model.sigma_normal)

@@ -32,10 +32,10 @@ impl TouchSession {
     /// ```
     /// use nalgebra::{Isometry3, Matrix6, Vector3};
     /// use sigmatask::belief::CorrelatedPose;
-    /// use sigmatask::estimate::touch::{ProximityModel, TouchSession, TouchSetting};
-    /// let model = ProximityModel { half_extents: Vector3::new(0.03, 0.02, 0.015), tip_radius: 0.002,
+    /// use sigmatask::estimate::touch::{ProximityModel, TouchSession, TouchSetting, TouchShape};
+    /// let model = ProximityModel { shape: TouchShape::Box(Vector3::new(0.03, 0.02, 0.015)), tip_radius: 0.002,
     ///     sigma_position: 1e-4, sigma_normal: 0.1, outlier_distance: 4.0 };
-    /// let setting = TouchSetting { model, keepouts: vec![], table_z: 0.0, reach: 0.05, clearance: 0.003, stand_out: 0.0 };
+    /// let setting = TouchSetting { model: model.clone(), keepouts: vec![], table_z: 0.0, reach: 0.05, clearance: 0.003, stand_out: 0.0 };
     /// let prior = CorrelatedPose::new(Isometry3::translation(0.5, 0.0, 0.015), Matrix6::identity() * 1e-6).unwrap();
     /// let mut session = TouchSession::new(prior, setting, 6);
     /// assert!(session.next_plan().is_some());
@@ -126,6 +126,11 @@ impl TouchSession {
                 self.belief = belief;
             }
         }
+    }
+
+    /// What the session plans with: the model, keep-outs and limits.
+    pub fn setting(&self) -> &TouchSetting {
+        &self.setting
     }
 
     /// The planning belief: the readings so far with the prior.
