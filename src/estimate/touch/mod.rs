@@ -19,13 +19,18 @@
 //! not from the face's plane); `|n − m| = 2 sin(θ/2) ≈ θ`. The reading's distance is the least
 //! over the faces. A reading is an outlier with some probability: its
 //! likelihood is `e^{−D²/2} + e^{−c²/2}` (`c` = [`ProximityModel::outlier_distance`]),
-//! so a wrong contact costs a constant instead of dragging the pose. The
-//! box's faces are computed directly rather than through a general shape
-//! projection: a box is all a part is, and the closed form is exact.
+//! so a wrong contact costs a constant instead of dragging the pose. A
+//! box's faces are computed in closed form. A mesh ([`TouchShape::Mesh`])
+//! answers the same two questions: of any face, through its BVH (the
+//! nearest point of its surface, whose outward gradient is the face's
+//! normal on a face and the direction from the edge or corner past it);
+//! of one planned face, a planar face of the mesh (its coplanar triangles
+//! merged, `geometry::faces`), by the face's nearest point.
 //!
 //! A **miss** (the probe went its whole travel without a contact) is
-//! evidence too: a pose at which the swept tip would have entered the box
-//! by `g` is penalised as a reading at `g / σ_p`.
+//! evidence too: a pose at which the swept tip would have entered the
+//! solid by `g` is penalised as a reading at `g / σ_p` (a mesh's `g` from
+//! its signed distance sampled along the sweep).
 //!
 //! **Scaling Series.** The search runs in the prior's whitened tangent
 //! space (`ξ = L z`, `L Lᵀ = Σ_prior`), where a neighbourhood is a ball:
@@ -50,7 +55,9 @@
 //! [`plan_touch`] chooses where to touch next from the current belief:
 //! the candidate point on a face that maximises the expected information of
 //! a point-on-plane reading, with margins of 3σ from edges, features and
-//! the table. [`update_plan_belief`] folds a reading into the planning
+//! the table (a box's faces on a 7 × 7 grid; a mesh's planar faces on a
+//! 9 × 9 grid over each, their room to the outline in its nearest
+//! direction, and the tip's way in clear of the mesh at the mean). [`update_plan_belief`] folds a reading into the planning
 //! belief (a Kalman step on the point-on-plane residual), so each touch is
 //! planned from what the earlier ones showed.
 
