@@ -74,6 +74,15 @@ fn one_ray_and_one_inside_test(bencher: divan::Bencher) {
     });
 }
 
+/// The signed distance of a point 3 mm off a side of the fine prism
+/// (the touch model's query, once per reading and pose).
+#[divan::bench(sample_count = 100)]
+fn one_signed_distance(bencher: divan::Bencher) {
+    let mesh = mesh();
+    let p = Vector3::new(0.0051, 0.0231, 0.012);
+    bencher.bench_local(|| mesh.signed_distance(divan::black_box(&p)));
+}
+
 /// One registration of a 1 000-point cloud to the fine hexagonal prism
 /// (point-to-plane Gauss–Newton through the BVH, trimmed), from a start
 /// 2 mm and 2° off. The cloud is cast on the mesh from a camera 0.6 m away.

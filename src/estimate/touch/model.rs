@@ -333,8 +333,8 @@ impl ProximityModel {
     /// How deep (m) the tip, swept from `from` to `to`, would have entered
     /// the solid at `pose`; zero when it passes clear. A box's in closed
     /// form; a mesh's from its signed distance sampled along the sweep
-    /// every quarter of the tip's radius and refined around the deepest
-    /// sample (the distance is 1-Lipschitz: a sampled depth is short of
+    /// every quarter of the tip's radius and refined around the sample that
+    /// goes in farthest (the distance is 1-Lipschitz: a sampled depth is short of
     /// the true one by at most an eighth of the radius, and a sweep that
     /// passes clear reads zero).
     ///
@@ -385,17 +385,17 @@ impl ProximityModel {
         let depth = |t: f64| r - mesh.mesh.signed_distance(&(a + (b - a) * t)).0;
         let length = (b - a).norm();
         let steps = ((length / (0.25 * r)).ceil() as usize).clamp(1, 10_000);
-        let (best, deepest) = (0..=steps)
+        let (best, farthest) = (0..=steps)
             .map(|i| {
                 let t = i as f64 / steps as f64;
                 (t, depth(t))
             })
             .max_by(|x, y| x.1.total_cmp(&y.1))
             .unwrap_or((0.0, f64::NEG_INFINITY));
-        if deepest <= 0.0 {
+        if farthest <= 0.0 {
             return 0.0;
         }
-        // Golden-section refinement within the deepest sample's neighbours.
+        // Golden-section refinement between the farthest sample's neighbours.
         let h = 1.0 / steps as f64;
         let (mut lo, mut hi) = ((best - h).max(0.0), (best + h).min(1.0));
         let g = (5f64.sqrt() - 1.0) / 2.0;
@@ -407,7 +407,7 @@ impl ProximityModel {
                 hi = m2;
             }
         }
-        deepest.max(depth(0.5 * (lo + hi))).max(0.0)
+        farthest.max(depth(0.5 * (lo + hi))).max(0.0)
     }
 
     /// `D²` of one reading at `pose`.
