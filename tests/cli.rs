@@ -85,7 +85,7 @@ fn cli_test_counts_expectations_and_ends_with_the_plain_line() {
     let (code, stdout, stderr) = sigmatask(&["test", "tests/data/exec", "--runs", "4"]);
     assert_eq!(code, 0, "{stdout}{stderr}");
     assert!(
-        stdout.lines().any(|l| l == "16 passed, 0 failed"),
+        stdout.lines().any(|l| l == "27 passed, 0 failed"),
         "{stdout}"
     );
     assert!(stdout.contains("4/4 runs"));

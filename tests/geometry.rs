@@ -2,7 +2,7 @@
 //! `scripts/make_parts.py`): each file reads as a closed solid of the right
 //! volume, its bore is found where it is and refused where it is not, its
 //! symmetries are found, and a task of mesh parts checks cleanly and runs
-//! all but place.
+//! every step.
 
 use nalgebra::Vector3;
 use sigmatask::geometry::PartShape;
@@ -120,7 +120,7 @@ fn binary_and_ascii_give_the_same_solid() {
 }
 
 #[test]
-fn a_task_of_mesh_parts_checks_and_only_place_is_refused() {
+fn a_task_of_mesh_parts_checks_and_every_step_runs() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/check/ok/mesh_parts.task");
     let source = std::fs::read_to_string(&path).unwrap();
     let compiled = sigmatask::compile(&source, Some(&path));
@@ -143,18 +143,14 @@ fn a_task_of_mesh_parts_checks_and_only_place_is_refused() {
         "{:?}",
         compiled.preflight()
     );
-    // Place's face on face is a box's so far: refused before anything
-    // moves, on the step, naming the part.
+    // And so does a place.
     let placed = source.replace("release hex", "place hex on table\nrelease hex");
     let compiled = sigmatask::compile(&placed, Some(&path));
     assert!(compiled.task.is_some(), "{:?}", compiled.diagnostics);
-    let refusals = compiled.preflight();
-    assert_eq!(refusals.len(), 1, "{refusals:?}");
-    assert_eq!(refusals[0].code, "sigmatask::exec::not_available");
     assert!(
-        refusals[0].message.contains("place"),
-        "{}",
-        refusals[0].message
+        compiled.preflight().is_empty(),
+        "{:?}",
+        compiled.preflight()
     );
 }
 

@@ -161,31 +161,6 @@ pub fn preflight(task: &Task) -> Vec<Diagnostic> {
                 .with_help("this step's estimator has not landed yet; `sigmatask check` still checks the task"),
             );
         }
-        // Place's face on face is a box's so far.
-        let box_only = matches!(step.kind, StepKind::Place { .. });
-        let meshes: Vec<&str> = step
-            .kind
-            .parts()
-            .into_iter()
-            .filter(|&p| box_only && matches!(task.parts[p].shape, PartShape::Mesh(_)))
-            .map(|p| task.parts[p].name.as_str())
-            .collect();
-        if !meshes.is_empty() {
-            diagnostics.push(
-                Diagnostic::error(
-                    "sigmatask::exec::not_available",
-                    format!(
-                        "`{}` of a mesh part is not available in this build",
-                        step.verb()
-                    ),
-                )
-                .with_label(
-                    step.span,
-                    format!("`{}` is a mesh", meshes.join("` and `")),
-                )
-                .with_help("locate, touch, grasp, insert and release run mesh parts; place runs box parts so far"),
-            );
-        }
     }
     diagnostics
 }

@@ -13,19 +13,24 @@
 //! only the lowest corner's height: letting go is what makes the face sit
 //! flat, in the sim as on a real gripper.
 //!
+//! A mesh part is set down on the face of its convex hull that looks down
+//! the surface's normal most (its resting faces, as for `locate`), the
+//! gap measured to its lowest vertex, and regrasped on the hull of its
+//! section at the pads' height where it now stands.
+//!
 //! The descent is a guarded move that starts a few millimetres plus 4σ
 //! above where the belief puts the contact; a contact farther than 5σ
 //! (plus the force's build-up) from where it was expected, or none within
 //! the travel, is a measurement the belief does not explain, and the step
 //! ends there with the part still held.
 
-use super::steps::{Squeeze, seated, squeeze};
+use super::steps::{Footprint, Squeeze, seated, squeeze};
 use super::store::{CameraLink, Frame, PartBelief, Representation, Seat};
 use super::trace::StepOutcome;
 use super::{Context, ExecError, Step, Stop};
 use crate::belief::Particles;
 use crate::cell::{GuardedMove, GuardedOutcome, StopCondition};
-use crate::check::PlaceSurface;
+use crate::check::{PartShape, PlaceSurface};
 use crate::estimate::surface::{Face, Plane, Rest};
 use crate::record::{PlaceRecord, PoseRecord};
 use nalgebra::{Isometry3, Point3, Translation3, Unit, Vector3};
@@ -46,19 +51,13 @@ const GAP_DRAWS: usize = 500;
 /// stop fires a few tenths of a millimetre after touching at 5 mm/s.
 const CONTACT_SLACK: f64 = 0.5e-3;
 
-/// The lowest point of a box (half-extents `half`) at `pose` along the
-/// plane's normal, above the plane (m).
-fn height_above(pose: &Isometry3<f64>, half: &Vector3<f64>, plane: &Plane) -> f64 {
-    let mut lowest = f64::INFINITY;
-    for sx in [-1.0, 1.0] {
-        for sy in [-1.0, 1.0] {
-            for sz in [-1.0, 1.0] {
-                let corner = pose * Point3::new(sx * half.x, sy * half.y, sz * half.z);
-                lowest = lowest.min(plane.normal.dot(&(corner.coords - plane.point)));
-            }
-        }
-    }
-    lowest
+/// The lowest point of the part's solid at `pose` along the plane's
+/// normal, above the plane (m): a box's lowest corner, a mesh's lowest
+/// vertex.
+fn height_above(pose: &Isometry3<f64>, shape: &PartShape, plane: &Plane) -> f64 {
+    let down = pose.rotation.inverse() * -plane.normal;
+    let lowest = pose * Point3::from(shape.support(&down));
+    plane.normal.dot(&(lowest.coords - plane.point))
 }
 
 /// `place PART on table` / `place PART onto OTHER`.
@@ -72,7 +71,7 @@ pub(super) fn place(
 ) -> Result<StepOutcome, Stop> {
     let geometry = ctx.geometry[part].clone();
     let name = geometry.name.clone();
-    let half = geometry.size / 2.0;
+    let shape = ctx.shapes[part].clone();
     out.subjects = vec![name.clone()];
     out.record.press_n = press;
     let fit = ctx.config.fit.clone();
@@ -117,7 +116,7 @@ pub(super) fn place(
                     "place onto {other_name}, which has no belief in the base"
                 )));
             };
-            let (top, _) = Face::lowest(g.mean(), &(other_geometry.size / 2.0), &-Vector3::z());
+            let (top, _) = Face::lowest_of(g.mean(), &ctx.shapes[other], &-Vector3::z());
             let normal = g.mean().rotation * top.axis;
             let plane = Plane {
                 point: (g.mean() * Point3::from(top.axis * top.half)).coords,
@@ -128,7 +127,7 @@ pub(super) fn place(
             (plane, Some((other_name, top)))
         }
     };
-    let (face, _) = Face::lowest(&part_now, &half, &plane.normal);
+    let (face, _) = Face::lowest_of(&part_now, &shape, &plane.normal);
     out.record.face = Some(face.name.to_string());
     // The gap's spread at the current tool pose: the held belief through
     // the arm's error it keeps, and the surface's height.
@@ -141,7 +140,7 @@ pub(super) fn place(
         .poses
         .iter()
         .zip(&errors)
-        .map(|(p, e)| height_above(&(e.apply(&tool) * p), &half, &plane))
+        .map(|(p, e)| height_above(&(e.apply(&tool) * p), &shape, &plane))
         .collect();
     let mean_gap = gaps.iter().sum::<f64>() / gaps.len() as f64;
     let var_gap =
@@ -164,7 +163,7 @@ pub(super) fn place(
             tool.rotation,
         )
     };
-    let gap_shifted = height_above(&(moved(shift) * held_mean.mean()), &half, &plane);
+    let gap_shifted = height_above(&(moved(shift) * held_mean.mean()), &shape, &plane);
     let to_start = (start_gap - gap_shifted) / plane.normal.z.max(0.5);
     let approach = moved(shift + Vector3::z() * to_start);
     let free = ctx.free_speed();
@@ -312,10 +311,25 @@ pub(super) fn place(
             robot: Some(errors),
         },
     );
+    // A mesh part is squeezed again on its section's hull where it now
+    // stands.
+    let footprint = match &shape {
+        PartShape::Box(_) => None,
+        PartShape::Mesh(mesh) => {
+            let Some((_, standing)) = ctx.store.gaussian(&name, &fit, None) else {
+                return Err(internal(format!("{name} lost its belief")));
+            };
+            let pad_width = ctx.description.gripper.pad_width_m;
+            match Footprint::of(mesh, &name, standing.mean(), pad_width) {
+                Ok(footprint) => Some(footprint),
+                Err(reason) => return Ok(StepOutcome::Refused { reason }),
+            }
+        }
+    };
     let outcome = squeeze(
         ctx,
         &geometry,
-        None,
+        footprint.as_ref(),
         &contact,
         regrasp,
         &mut out.record.regrasp,

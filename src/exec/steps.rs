@@ -673,7 +673,7 @@ impl Footprint {
     /// The footprint of `mesh` standing at `mean`; an error says why the
     /// planar squeeze does not apply (the part lies on a side, or the
     /// pads' plane misses it).
-    fn of(
+    pub(super) fn of(
         mesh: &crate::geometry::mesh::Mesh,
         part: &str,
         mean: &Isometry3<f64>,
