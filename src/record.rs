@@ -255,7 +255,8 @@ pub enum ReadingRecord {
 /// One touch of a `touch localize`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct TouchOne {
-    /// The face planned (`+x`, `-x`, …, `+z`, `-z`).
+    /// The face planned: a box's by its axis (`+x`, `-x`, …, `-z`), a
+    /// mesh's by its index among its planar faces (`face 3`).
     pub face: String,
     /// The planned point on it (part frame, m).
     pub point_in_part_m: [f64; 3],
