@@ -466,10 +466,11 @@ impl SqueezeModel {
             )
     }
 
-    /// The contact of the pad on `side` (+1: at +x, pushing towards −x) with
-    /// the box, for a pad face spanning `|y| ≤ p`; `None` when the box does
-    /// not reach into the pad's span.
-    fn contact(&self, s: &Vector3<f64>, side: f64, p: f64) -> Option<Contact> {
+    /// The contacts of the pads on each side (right: at +x, pushing towards
+    /// −x; left: at −x) with the box, for pad faces spanning `|y| ≤ p`;
+    /// `None` where the box does not reach into the pad's span. The corners
+    /// are placed once for both.
+    fn contacts(&self, s: &Vector3<f64>, p: f64) -> (Option<Contact>, Option<Contact>) {
         // The corners where the state puts them: in an array for the common
         // footprints (a box's 4, a hexagon's 6), so that the search below is
         // compiled for their count.
@@ -478,24 +479,24 @@ impl SqueezeModel {
         // A convex footprint offers at most its corners and four crossings
         // of the span's borders.
         let empty: Candidate = (0.0, Vector2::zeros(), None, None);
+        let both = |corners: &[Vector2<f64>], store: &mut [Candidate]| {
+            (
+                contact_among(corners, store, 1.0, p),
+                contact_among(corners, store, -1.0, p),
+            )
+        };
         match self.outline.len() {
-            4 => contact_among(
+            4 => both(
                 &std::array::from_fn::<_, 4, _>(|i| place(&self.outline[i])),
                 &mut [empty; 8],
-                side,
-                p,
             ),
-            6 => contact_among(
+            6 => both(
                 &std::array::from_fn::<_, 6, _>(|i| place(&self.outline[i])),
                 &mut [empty; 10],
-                side,
-                p,
             ),
-            n => contact_among(
+            n => both(
                 &self.outline.iter().map(place).collect::<Vec<_>>(),
                 &mut vec![empty; n + 4],
-                side,
-                p,
             ),
         }
     }
@@ -642,7 +643,7 @@ impl SqueezeModel {
 
     /// The distance between the pads when both touch the box at `s`.
     fn gap(&self, s: &Vector3<f64>, p: f64) -> f64 {
-        match (self.contact(s, 1.0, p), self.contact(s, -1.0, p)) {
+        match self.contacts(s, p) {
             (Some(r), Some(l)) => r.reach + l.reach,
             _ => 0.0,
         }
@@ -654,8 +655,7 @@ impl SqueezeModel {
             width: 0.0,
             kind: SqueezeKind::Missed,
         };
-        let (Some(right), Some(left)) = (self.contact(s0, 1.0, p), self.contact(s0, -1.0, p))
-        else {
+        let (Some(right), Some(left)) = self.contacts(s0, p) else {
             return missed;
         };
         let c = self.friction_radius;
@@ -671,7 +671,13 @@ impl SqueezeModel {
         let mut d = right.reach.max(left.reach);
         let limit = 20_000;
         for _ in 0..limit {
-            let Some(far_contact) = self.contact(&s, far, p) else {
+            let (right, left) = self.contacts(&s, p);
+            let (far_contact, pushing) = if far > 0.0 {
+                (right, left)
+            } else {
+                (left, right)
+            };
+            let Some(far_contact) = far_contact else {
                 return Squeeze { state: s, ..missed };
             };
             let gap = d - far_contact.reach;
@@ -680,14 +686,13 @@ impl SqueezeModel {
             }
             // The box moves towards the far pad as the far pad moves in.
             let delta = PUSH_STEP.min(gap / 2.0);
-            let Some(contact) = self.contact(&s, pusher, p) else {
+            let Some(contact) = pushing else {
                 return Squeeze { state: s, ..missed };
             };
             self.push(&mut s, &contact, pusher, delta, c2);
             d -= delta;
         }
-        let (Some(right), Some(left)) = (self.contact(&s, 1.0, p), self.contact(&s, -1.0, p))
-        else {
+        let (Some(right), Some(left)) = self.contacts(&s, p) else {
             return Squeeze { state: s, ..missed };
         };
         let (theta_final, aligned_width) = self.settle(s.z);
