@@ -149,6 +149,11 @@ pub struct Rest {
     prior_trans: Matrix3<f64>,
     /// The innovation's NIS at the prior's mean (3 degrees of freedom).
     pub nis: f64,
+    /// When the part settles onto the plane ([`Rest::set_down`]), the
+    /// rotation's covariance it had (not the one the gains are computed
+    /// from): the tilt it loses turns it about its face, which moves its
+    /// centre.
+    settles: Option<Matrix3<f64>>,
 }
 
 /// A basis of the plane.
@@ -172,10 +177,10 @@ impl Rest {
             prior_rot: *prior.cov_rot(),
             prior_trans: *prior.cov_trans(),
             nis: 0.0,
+            settles: None,
         };
         let (h1, h2) = rest.residuals(prior.mean());
-        let (ht, s1) = rest.translation_gain_terms();
-        let _ = ht;
+        let (_, s1) = rest.translation_gain_terms(&rest.prior_trans);
         let (hr, _) = rest.rotation_jacobian(prior.mean());
         let s2 =
             hr * rest.prior_rot * hr.transpose() + Matrix2::identity() * plane.sigma_tilt.powi(2);
@@ -193,6 +198,14 @@ impl Rest {
     /// A part set down on `plane` (let go on it): its height and its two
     /// tilts become the plane's, whatever the prior said of them, and the
     /// rest of the pose follows them as far as the prior correlates it.
+    /// Let go, a tilted part settles by turning about the edge it stands
+    /// on, not about its centre: the centre moves across the plane by the
+    /// tilt lost times its height above the face (a 1 mrad tilt moves the
+    /// centre of a box 55 mm above its face by 55 µm). Any point of the
+    /// face gives that move to first order (their differences lie in the
+    /// face, across which the turn moves a point only along the normal,
+    /// which the height then sets), so the turn is about the foot of the
+    /// centre on the face.
     /// [`Rest::new`] fuses the plane with the prior, right for a part the
     /// camera saw standing there; a part that was held and is now put down
     /// brings no independent knowledge of the plane's error (it would count
@@ -208,7 +221,10 @@ impl Rest {
         let rot = prior.cov_rot() + (u * u.transpose() + v * v.transpose()) * UNKNOWN_TILT.powi(2);
         let unknown =
             PoseGaussian::new(*prior.mean(), rot, trans).unwrap_or_else(|_| prior.clone());
-        Rest::new(&unknown, face, plane)
+        Rest {
+            settles: Some(*prior.cov_rot()),
+            ..Rest::new(&unknown, face, plane)
+        }
     }
 
     /// Whether the part rests on the plane (the NIS within the gate).
@@ -226,9 +242,9 @@ impl Rest {
     }
 
     /// `∂h₁/∂ξ_t` and its innovation variance.
-    fn translation_gain_terms(&self) -> (RowVector3<f64>, f64) {
+    fn translation_gain_terms(&self, trans: &Matrix3<f64>) -> (RowVector3<f64>, f64) {
         let ht = self.plane.normal.transpose();
-        let s = (ht * self.prior_trans * ht.transpose())[(0, 0)] + self.plane.sigma_height.powi(2);
+        let s = (ht * trans * ht.transpose())[(0, 0)] + self.plane.sigma_height.powi(2);
         (ht, s)
     }
 
@@ -258,19 +274,13 @@ impl Rest {
         nalgebra::Matrix3x2<f64>,
         nalgebra::Matrix2x3<f64>,
     ) {
-        let (ht, s1) = self.translation_gain_terms();
-        let kt = self.prior_trans * ht.transpose() / s1;
-        let (h1, _) = self.residuals(start);
-        let translation = start.translation.vector + kt * (z1 - h1);
         let r0 = start.rotation;
         let mut xi = Vector3::zeros();
         let mut kr = nalgebra::Matrix3x2::zeros();
         let mut hr_last = nalgebra::Matrix2x3::zeros();
         for _ in 0..ITERATIONS {
-            let pose = Isometry3::from_parts(
-                translation.into(),
-                UnitQuaternion::from_scaled_axis(xi) * r0,
-            );
+            let pose =
+                Isometry3::from_parts(start.translation, UnitQuaternion::from_scaled_axis(xi) * r0);
             let (hr, _) = self.rotation_jacobian(&pose);
             let (_, h2) = self.residuals(&pose);
             let s2 = hr * self.prior_rot * hr.transpose()
@@ -282,15 +292,44 @@ impl Rest {
             hr_last = hr;
             xi = kr * (z2 - h2 + hr * xi);
         }
+        let turn = UnitQuaternion::from_scaled_axis(xi);
+        let turned = match self.settles {
+            // About the foot of the centre on the face.
+            Some(_) => {
+                let foot = start * nalgebra::Point3::from(self.face.axis * self.face.half);
+                foot.coords + turn * (start.translation.vector - foot.coords)
+            }
+            None => start.translation.vector,
+        };
+        let settled = self.settled_trans(start, &kr, &hr_last);
+        let (ht, s1) = self.translation_gain_terms(&settled);
+        let kt = settled * ht.transpose() / s1;
+        let (h1, _) = self.residuals(&Isometry3::from_parts(turned.into(), start.rotation));
         (
-            Isometry3::from_parts(
-                translation.into(),
-                UnitQuaternion::from_scaled_axis(xi) * r0,
-            ),
+            Isometry3::from_parts((turned + kt * (z1 - h1)).into(), turn * r0),
             kt,
             kr,
             hr_last,
         )
+    }
+
+    /// The translation's covariance once the part has settled: the prior's,
+    /// plus what the turn about the face adds, `[r]ₓ K H P_R Hᵀ Kᵀ [r]ₓᵀ`
+    /// with `r` from the face to the centre (the tilt removed, times the
+    /// lever); the prior's when it does not settle.
+    fn settled_trans(
+        &self,
+        pose: &Isometry3<f64>,
+        kr: &nalgebra::Matrix3x2<f64>,
+        hr: &nalgebra::Matrix2x3<f64>,
+    ) -> Matrix3<f64> {
+        let Some(tilts) = self.settles else {
+            return self.prior_trans;
+        };
+        let lever = pose.rotation * -(self.face.axis * self.face.half);
+        let removed = kr * hr * tilts * hr.transpose() * kr.transpose();
+        let cross = lever.cross_matrix();
+        self.prior_trans + cross * removed * cross.transpose()
     }
 
     /// The Gaussian posterior: the mean conditioned on a noiseless
@@ -299,7 +338,8 @@ impl Rest {
         let (mean, kt, kr, hr) = self.condition(prior.mean(), 0.0, Vector2::zeros());
         let ht = self.plane.normal.transpose();
         let sym = |m: Matrix3<f64>| (m + m.transpose()) / 2.0;
-        let cov_trans = sym((Matrix3::identity() - kt * ht) * self.prior_trans);
+        let settled = self.settled_trans(prior.mean(), &kr, &hr);
+        let cov_trans = sym((Matrix3::identity() - kt * ht) * settled);
         let cov_rot = sym((Matrix3::identity() - kr * hr) * self.prior_rot);
         PoseGaussian::new(mean, cov_rot, cov_trans).unwrap_or_else(|_| prior.clone())
     }
@@ -441,6 +481,69 @@ mod tests {
         assert!((sy / 2e-3 - 1.0).abs() < 0.02, "σ(y) {sy}");
         let (_, tilt) = stats(&|p| (p.rotation * Vector3::z()).x);
         assert!((tilt / 3e-4 - 1.0).abs() < 0.03, "σ(tilt) {tilt}");
+    }
+
+    /// A held part let go on an exact plane: each conditioned draw is where
+    /// the physics puts it (turned flat about the corner it stands on, then
+    /// down on the plane) to 0.5 µm (what is left is second order, the
+    /// tilt squared times the face's size: 0.1 µm at 3 mrad), and the Gaussian posterior's σ across
+    /// the plane is the settled draws' to 3 % (4000 draws: 1.1 % sampling
+    /// error), 1 mrad of tilt over 55 mm of height widening 20 µm to 59 µm.
+    #[test]
+    fn a_part_let_go_settles_about_the_edge_it_stands_on() {
+        let half = Vector3::new(0.01, 0.025, 0.055);
+        let prior = PoseGaussian::new(
+            Isometry3::new(Vector3::new(0.5, 0.0, 0.0552), Vector3::new(0.0, 0.0, 0.3)),
+            Matrix3::from_diagonal(&Vector3::new(1e-6, 1e-6, 1e-4)),
+            Matrix3::from_diagonal(&Vector3::new(4e-10, 4e-10, 1e-8)),
+        )
+        .expect("valid");
+        let plane = Plane {
+            point: Vector3::new(0.5, 0.0, 0.0),
+            normal: Vector3::z(),
+            sigma_height: 1e-9,
+            sigma_tilt: 1e-9,
+        };
+        let (face, _) = Face::lowest(prior.mean(), &half, &plane.normal);
+        let rest = Rest::set_down(&prior, face, plane);
+        let settle = |p: &Isometry3<f64>| {
+            let corners = [(-1.0, -1.0), (-1.0, 1.0), (1.0, -1.0), (1.0, 1.0)]
+                .map(|(a, b)| p * nalgebra::Point3::new(a * half.x, b * half.y, -half.z));
+            let pivot = corners
+                .iter()
+                .min_by(|a, b| a.z.total_cmp(&b.z))
+                .expect("four corners");
+            let down = p.rotation * -Vector3::z();
+            let flat = UnitQuaternion::rotation_between(&down, &-Vector3::z()).expect("small tilt");
+            let centre = pivot.coords + flat * (p.translation.vector - pivot.coords);
+            Isometry3::from_parts(
+                Vector3::new(centre.x, centre.y, half.z).into(),
+                flat * p.rotation,
+            )
+        };
+        let mut rng = StdRng::seed_from_u64(5);
+        let draws = prior.sample(4000, &mut rng);
+        let mut settled = Vec::new();
+        for d in draws.poses() {
+            let physical = settle(d);
+            let conditioned = rest.condition_draw(d, &mut rng);
+            let gap = (physical.translation.vector - conditioned.translation.vector).norm();
+            assert!(gap < 5e-7, "{gap} m from where it settles");
+            let turn = (physical.rotation.inverse() * conditioned.rotation).angle();
+            assert!(turn < 1e-7, "{turn} rad from how it settles");
+            settled.push(Vector2::new(physical.translation.x, physical.translation.y));
+        }
+        let (_, cov) = mean_cov(&settled);
+        let post = rest.posterior(&prior);
+        for axis in 0..2 {
+            let ratio = (post.cov_trans()[(axis, axis)] / cov[(axis, axis)]).sqrt();
+            assert!((ratio - 1.0).abs() < 0.03, "axis {axis}: σ ratio {ratio}");
+        }
+        assert!(
+            post.cov_trans()[(0, 0)].sqrt() > 55e-6,
+            "{}",
+            post.cov_trans()
+        );
     }
 
     #[test]
