@@ -289,10 +289,12 @@ pub fn narrowest(hull: &[Point2<f64>]) -> Option<(f64, Vector2<f64>)> {
 }
 
 /// Andrew's monotone chain: the convex hull, counter-clockwise, without
-/// collinear points.
+/// collinear points. Points closer than 1 pm are one point, and a turn of
+/// less than 10⁻¹⁸ m² (rounding on collinear points) is no turn, so that
+/// computed sections give no sliver edges.
 pub fn convex_hull(mut points: Vec<Point2<f64>>) -> Vec<Point2<f64>> {
     points.sort_by(|a, b| a.x.total_cmp(&b.x).then(a.y.total_cmp(&b.y)));
-    points.dedup();
+    points.dedup_by(|a, b| (*a - *b).norm() < 1e-12);
     if points.len() < 3 {
         return points;
     }
@@ -307,7 +309,7 @@ pub fn convex_hull(mut points: Vec<Point2<f64>>) -> Vec<Point2<f64>> {
         };
         for p in iter {
             while hull.len() >= start + 2
-                && cross(&hull[hull.len() - 2], &hull[hull.len() - 1], p) <= 0.0
+                && cross(&hull[hull.len() - 2], &hull[hull.len() - 1], p) <= 1e-18
             {
                 hull.pop();
             }

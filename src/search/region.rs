@@ -235,37 +235,10 @@ pub fn coverage_region(samples: &[Vector2<f64>], k: f64) -> Result<Ellipse, Regi
         .copied()
         .collect();
     // The hull's points suffice, and keep the conic program small.
-    Ellipse::enclosing(&convex_hull(&inside))
-}
-
-/// The convex hull (monotone chain), counter-clockwise.
-fn convex_hull(points: &[Vector2<f64>]) -> Vec<Vector2<f64>> {
-    let mut sorted: Vec<Vector2<f64>> = points.to_vec();
-    sorted.sort_by(|a, b| a.x.total_cmp(&b.x).then(a.y.total_cmp(&b.y)));
-    sorted.dedup();
-    if sorted.len() < 3 {
-        return sorted;
-    }
-    let cross = |o: &Vector2<f64>, a: &Vector2<f64>, b: &Vector2<f64>| {
-        (a.x - o.x) * (b.y - o.y) - (a.y - o.y) * (b.x - o.x)
-    };
-    let mut hull: Vec<Vector2<f64>> = Vec::new();
-    for pass in 0..2 {
-        let start = hull.len();
-        let iter: Box<dyn Iterator<Item = &Vector2<f64>>> = if pass == 0 {
-            Box::new(sorted.iter())
-        } else {
-            Box::new(sorted.iter().rev())
-        };
-        for p in iter {
-            while hull.len() >= start + 2
-                && cross(&hull[hull.len() - 2], &hull[hull.len() - 1], p) <= 0.0
-            {
-                hull.pop();
-            }
-            hull.push(*p);
-        }
-        hull.pop();
-    }
-    hull
+    let hull: Vec<Vector2<f64>> =
+        crate::geometry::mesh::convex_hull(inside.iter().map(|p| (*p).into()).collect())
+            .into_iter()
+            .map(|p| p.coords)
+            .collect();
+    Ellipse::enclosing(&hull)
 }

@@ -668,7 +668,7 @@ fn mesh_pieces(mesh: &MeshGeometry, holes: &[&FeatureGeometry]) -> Result<Collid
             .iter()
             .map(|p| Point2::new(p.x, p.y))
             .collect();
-        let outline = hull_2d(section);
+        let outline = crate::geometry::mesh::convex_hull(section);
         if outline.len() < 3 {
             return Err("its section at a hole has no area".to_string());
         }
@@ -704,35 +704,6 @@ fn slab_points(mesh: &MeshGeometry, z0: f64, z1: f64) -> Vec<Vector> {
         }
     }
     points
-}
-
-/// The convex hull of points in the plane, counter-clockwise.
-fn hull_2d(mut points: Vec<Point2<f64>>) -> Vec<Point2<f64>> {
-    points.sort_by(|a, b| a.x.total_cmp(&b.x).then(a.y.total_cmp(&b.y)));
-    points.dedup_by(|a, b| (*a - *b).norm() < 1e-12);
-    if points.len() < 3 {
-        return points;
-    }
-    let cross = |o: &Point2<f64>, a: &Point2<f64>, b: &Point2<f64>| (a - o).perp(&(b - o));
-    let mut hull: Vec<Point2<f64>> = Vec::new();
-    for pass in 0..2 {
-        let start = hull.len();
-        let ordered: Vec<Point2<f64>> = if pass == 0 {
-            points.clone()
-        } else {
-            points.iter().rev().copied().collect()
-        };
-        for p in ordered {
-            while hull.len() >= start + 2
-                && cross(&hull[hull.len() - 2], &hull[hull.len() - 1], &p) <= 1e-18
-            {
-                hull.pop();
-            }
-            hull.push(p);
-        }
-        hull.pop();
-    }
-    hull
 }
 
 /// A convex polygon clipped to the half-plane left of the line `a → b`.
