@@ -9,26 +9,16 @@
 use nalgebra::Vector3;
 use sigmatask::geometry::features;
 use sigmatask::geometry::mesh::Mesh;
-use sigmatask::geometry::stl::{self, Facet};
+use sigmatask::geometry::stl;
 
 fn main() {
     divan::main();
 }
 
-fn split(facets: &[Facet]) -> Vec<Facet> {
-    facets
-        .iter()
-        .flat_map(|[a, b, c]| {
-            let (ab, bc, ca) = ((a + b) / 2.0, (b + c) / 2.0, (c + a) / 2.0);
-            [[*a, ab, ca], [ab, *b, bc], [ca, bc, *c], [ab, bc, ca]]
-        })
-        .collect()
-}
-
 fn fine_hex() -> Vec<u8> {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tasks/parts/hex_bore.stl");
     let facets = stl::parse(&std::fs::read(path).expect("the example part")).expect("STL");
-    stl::write_binary(&split(&split(&facets)))
+    stl::write_binary(&stl::subdivided(&facets, 2))
 }
 
 #[divan::bench(sample_count = 20)]

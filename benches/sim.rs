@@ -29,16 +29,8 @@ fn spiral_search_in_contact_5_s(bencher: Bencher) {
 fn fine_hexagon(times: usize) -> sigmatask::cell::PartGeometry {
     use sigmatask::geometry::{mesh::Mesh, stl};
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tasks/parts/hex_bore.stl");
-    let mut facets = stl::parse(&std::fs::read(path).expect("the example part")).expect("STL");
-    for _ in 0..times {
-        facets = facets
-            .iter()
-            .flat_map(|[a, b, c]| {
-                let (ab, bc, ca) = ((a + b) / 2.0, (b + c) / 2.0, (c + a) / 2.0);
-                [[*a, ab, ca], [ab, *b, bc], [ca, bc, *c], [ab, bc, ca]]
-            })
-            .collect();
-    }
+    let facets = stl::parse(&std::fs::read(path).expect("the example part")).expect("STL");
+    let facets = stl::subdivided(&facets, times);
     let mesh = Mesh::from_facets(&facets, 1e-3).expect("a solid");
     let (lo, hi) = mesh.bounds();
     sigmatask::cell::PartGeometry {

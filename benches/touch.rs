@@ -70,16 +70,8 @@ fn six_touches_six_dof(bencher: Bencher) {
 /// The example prism, each facet split in four `times` times.
 fn fine_hexagon(times: usize) -> Mesh {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tasks/parts/hex_bore.stl");
-    let mut facets = stl::parse(&std::fs::read(path).expect("the example part")).expect("STL");
-    for _ in 0..times {
-        facets = facets
-            .iter()
-            .flat_map(|[a, b, c]| {
-                let (ab, bc, ca) = ((a + b) / 2.0, (b + c) / 2.0, (c + a) / 2.0);
-                [[*a, ab, ca], [ab, *b, bc], [ca, bc, *c], [ab, bc, ca]]
-            })
-            .collect();
-    }
+    let facets = stl::parse(&std::fs::read(path).expect("the example part")).expect("STL");
+    let facets = stl::subdivided(&facets, times);
     Mesh::from_facets(&facets, 1e-3).expect("a solid")
 }
 

@@ -318,49 +318,7 @@ fn six_planned_touches_localize_a_mesh_honestly() {
 /// every miss as the box's closed form does.
 #[test]
 fn the_mesh_model_of_a_box_is_the_box_model() {
-    let c = |x: f64, y: f64, z: f64| Vector3::new(x * HALF[0], y * HALF[1], z * HALF[2]);
-    let quads = [
-        [
-            c(1., -1., -1.),
-            c(1., 1., -1.),
-            c(1., 1., 1.),
-            c(1., -1., 1.),
-        ],
-        [
-            c(-1., 1., -1.),
-            c(-1., -1., -1.),
-            c(-1., -1., 1.),
-            c(-1., 1., 1.),
-        ],
-        [
-            c(1., 1., -1.),
-            c(-1., 1., -1.),
-            c(-1., 1., 1.),
-            c(1., 1., 1.),
-        ],
-        [
-            c(-1., -1., -1.),
-            c(1., -1., -1.),
-            c(1., -1., 1.),
-            c(-1., -1., 1.),
-        ],
-        [
-            c(-1., -1., 1.),
-            c(1., -1., 1.),
-            c(1., 1., 1.),
-            c(-1., 1., 1.),
-        ],
-        [
-            c(-1., 1., -1.),
-            c(1., 1., -1.),
-            c(1., -1., -1.),
-            c(-1., -1., -1.),
-        ],
-    ];
-    let facets: Vec<[Vector3<f64>; 3]> = quads
-        .iter()
-        .flat_map(|[a, b, c, d]| [[*a, *b, *c], [*a, *c, *d]])
-        .collect();
+    let facets = stl::box_facets(&Vector3::from(HALF));
     let mesh = Arc::new(Mesh::from_facets(&facets, 1.0).expect("a box"));
     let boxed = model();
     let meshed = ProximityModel {

@@ -311,60 +311,8 @@ mod tests {
 
     fn cube_split(times: usize) -> Mesh {
         // A 20 mm cube, each facet split in four `times` times.
-        let h = 0.01;
-        let c = |x: f64, y: f64, z: f64| Vector3::new(x * h, y * h, z * h);
-        let quads = [
-            [
-                c(1., -1., -1.),
-                c(1., 1., -1.),
-                c(1., 1., 1.),
-                c(1., -1., 1.),
-            ],
-            [
-                c(-1., 1., -1.),
-                c(-1., -1., -1.),
-                c(-1., -1., 1.),
-                c(-1., 1., 1.),
-            ],
-            [
-                c(1., 1., -1.),
-                c(-1., 1., -1.),
-                c(-1., 1., 1.),
-                c(1., 1., 1.),
-            ],
-            [
-                c(-1., -1., -1.),
-                c(1., -1., -1.),
-                c(1., -1., 1.),
-                c(-1., -1., 1.),
-            ],
-            [
-                c(-1., -1., 1.),
-                c(1., -1., 1.),
-                c(1., 1., 1.),
-                c(-1., 1., 1.),
-            ],
-            [
-                c(-1., 1., -1.),
-                c(1., 1., -1.),
-                c(1., -1., -1.),
-                c(-1., -1., -1.),
-            ],
-        ];
-        let mut facets: Vec<[Vector3<f64>; 3]> = quads
-            .iter()
-            .flat_map(|[a, b, c, d]| [[*a, *b, *c], [*a, *c, *d]])
-            .collect();
-        for _ in 0..times {
-            facets = facets
-                .iter()
-                .flat_map(|[a, b, c]| {
-                    let (ab, bc, ca) = ((a + b) / 2.0, (b + c) / 2.0, (c + a) / 2.0);
-                    [[*a, ab, ca], [ab, *b, bc], [ca, bc, *c], [ab, bc, ca]]
-                })
-                .collect();
-        }
-        Mesh::from_facets(&facets, 1.0).expect("a cube")
+        let cube = crate::geometry::stl::box_facets(&Vector3::repeat(0.01));
+        Mesh::from_facets(&crate::geometry::stl::subdivided(&cube, times), 1.0).expect("a cube")
     }
 
     #[test]

@@ -198,6 +198,55 @@ fn ascii(bytes: &[u8]) -> Result<Vec<Facet>, StlError> {
     Ok(facets)
 }
 
+/// A box of half-extents `half` about the origin as twelve facets, wound
+/// outward: the box written as a mesh, for tests and tools.
+pub fn box_facets(half: &Vector3<f64>) -> Vec<Facet> {
+    let mut facets = Vec::with_capacity(12);
+    for axis in 0..3 {
+        let (u, v) = ((axis + 1) % 3, (axis + 2) % 3);
+        for sign in [1.0, -1.0] {
+            let corner = |a: f64, b: f64| {
+                let mut p = Vector3::zeros();
+                p[axis] = sign * half[axis];
+                p[u] = a * half[u];
+                p[v] = b * half[v];
+                p
+            };
+            // Counter-clockwise about the outward normal: `u × v` is `axis`.
+            let mut quad = [
+                corner(-1.0, -1.0),
+                corner(1.0, -1.0),
+                corner(1.0, 1.0),
+                corner(-1.0, 1.0),
+            ];
+            if sign < 0.0 {
+                quad.reverse();
+            }
+            let [a, b, c, d] = quad;
+            facets.push([a, b, c]);
+            facets.push([a, c, d]);
+        }
+    }
+    facets
+}
+
+/// Each facet split in four at its edges' midpoints, `times` times: the
+/// same solid with 4^`times` as many facets, its faces made of many
+/// coplanar triangles as a CAD export's are.
+pub fn subdivided(facets: &[Facet], times: usize) -> Vec<Facet> {
+    let mut out = facets.to_vec();
+    for _ in 0..times {
+        out = out
+            .iter()
+            .flat_map(|[a, b, c]| {
+                let (ab, bc, ca) = ((a + b) / 2.0, (b + c) / 2.0, (c + a) / 2.0);
+                [[*a, ab, ca], [ab, *b, bc], [ca, bc, *c], [ab, bc, ca]]
+            })
+            .collect();
+    }
+    out
+}
+
 /// Binary STL bytes of `facets` (normals from the corners' order), for
 /// tests and tools that write parts.
 pub fn write_binary(facets: &[Facet]) -> Vec<u8> {
