@@ -339,6 +339,40 @@ impl Context<'_> {
         )
     }
 
+    /// Held particles (gripper frame) in the base through the reported
+    /// tool pose `tool`, each through the arm's error it was grasped with
+    /// (the same error of the same arm: exact in distribution, no
+    /// linearisation), or a fresh draw, said in `log`, when the belief does
+    /// not keep one per particle. Returns the particles and the errors.
+    pub(crate) fn through_tool(
+        &mut self,
+        name: &str,
+        held: &crate::belief::Particles,
+        kept: Option<Vec<RobotError>>,
+        tool: &nalgebra::Isometry3<f64>,
+        log: &mut StepLog,
+    ) -> Result<(crate::belief::Particles, Vec<RobotError>), ExecError> {
+        let errors = match kept {
+            Some(errors) if errors.len() == held.len() => errors,
+            _ => {
+                log.approximations.push(format!(
+                    "{name}: the arm's error at the grasp is not kept; drawn afresh"
+                ));
+                self.robot_errors(held.len())
+            }
+        };
+        let poses = held
+            .poses()
+            .iter()
+            .zip(&errors)
+            .map(|(p, e)| e.apply(tool) * p)
+            .collect();
+        let particles =
+            crate::belief::Particles::from_log_weights(poses, held.weights().log_values().to_vec())
+                .map_err(|e| ExecError::Internal(e.to_string()))?;
+        Ok((particles, errors))
+    }
+
     /// The camera's pose in the base with the cross-covariance a
     /// calibration left (none for the description's own pose).
     pub fn camera_full(&self, camera: &str) -> Result<CorrelatedPose, ExecError> {

@@ -245,24 +245,9 @@ pub(super) fn place(
         } => base_from_camera.len() == particles.len(),
         CameraLink::Located { .. } => false,
     });
-    let errors = match ctx.store.get(&name).and_then(|b| b.robot.clone()) {
-        Some(errors) if errors.len() == particles.len() => errors,
-        _ => {
-            out.log.approximations.push(format!(
-                "{name}: the arm's error at the grasp is not kept; drawn afresh"
-            ));
-            ctx.robot_errors(particles.len())
-        }
-    };
-    let poses: Vec<Isometry3<f64>> = particles
-        .poses()
-        .iter()
-        .zip(&errors)
-        .map(|(p, e)| e.apply(&contact) * p)
-        .collect();
-    let weights = particles.weights().log_values().to_vec();
-    let in_base =
-        Particles::from_log_weights(poses, weights.clone()).map_err(|e| internal(e.to_string()))?;
+    let kept = ctx.store.get(&name).and_then(|b| b.robot.clone());
+    let (in_base, errors) = ctx.through_tool(&name, &particles, kept, &contact, &mut out.log)?;
+    let weights = in_base.weights().log_values().to_vec();
     let standing = match &target {
         None => {
             let prior = in_base

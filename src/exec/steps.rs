@@ -379,29 +379,10 @@ pub(super) fn release(
             Representation::Gaussian(ctx.tool_belief(&tool)?.compose(&gripper_from_part))
         }
         Representation::Particles(particles) => {
-            // Each particle through the arm's error it was grasped with
-            // (the same error of the same arm), or a fresh draw when the
-            // belief does not keep it: exact in distribution, no
-            // linearisation.
-            let errors = match held.robot {
-                Some(errors) if errors.len() == particles.len() => errors,
-                _ => {
-                    out.log.approximations.push(format!(
-                        "{name}: the arm's error at the grasp is not kept; drawn afresh"
-                    ));
-                    ctx.robot_errors(particles.len())
-                }
-            };
-            let poses: Vec<Isometry3<f64>> = particles
-                .poses()
-                .iter()
-                .zip(&errors)
-                .map(|(p, e)| e.apply(&tool) * p)
-                .collect();
-            let log_weights = particles.weights().log_values().to_vec();
+            // Each particle through the arm's error it was grasped with.
             Representation::Particles(
-                Particles::from_log_weights(poses, log_weights)
-                    .map_err(|e| ExecError::Internal(e.to_string()))?,
+                ctx.through_tool(&name, &particles, held.robot, &tool, &mut out.log)?
+                    .0,
             )
         }
     };
