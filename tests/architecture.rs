@@ -233,11 +233,11 @@ fn the_layers_depend_only_downwards_and_never_in_a_cycle() {
             "check",
             &["span", "syntax", "diagnostic", "suggest", "geometry"],
         ),
-        ("search", &["belief"]),
+        ("search", &["belief", "geometry"]),
         ("record", &["search"]),
         ("estimate", &["belief", "geometry", "model"]),
         ("plan", &["belief", "model", "record", "search"]),
-        ("cell", &["model"]),
+        ("cell", &["model", "geometry"]),
         (
             "exec",
             &[

@@ -311,8 +311,8 @@ mod tests {
 
     fn cube_split(times: usize) -> Mesh {
         // A 20 mm cube, each facet split in four `times` times.
-        let cube = crate::geometry::stl::box_facets(&Vector3::repeat(0.01));
-        Mesh::from_facets(&crate::geometry::stl::subdivided(&cube, times), 1.0).expect("a cube")
+        let cube = super::super::stl::box_facets(&Vector3::repeat(0.01));
+        Mesh::from_facets(&super::super::stl::subdivided(&cube, times), 1.0).expect("a cube")
     }
 
     #[test]
