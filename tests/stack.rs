@@ -5,11 +5,15 @@
 //! independent (`ExecConfig::independent`).
 //!
 //! The test asserts the joint region and predicted time at least 1.5×
-//! smaller; the success rate (19 of 20 seeds in release, 94 of 100 in the
-//! long run since the first insertion is fused into both parts, 89 before;
-//! the target is all of them) and the offset's NEES are printed. The failures are searches that pass over a hole inside the
-//! region and do not catch it: the middle part is free on the base's pin,
-//! and the press drags it along within that clearance.
+//! smaller; the success rate and the offset's NEES are printed. In the
+//! long run (100 seeds, each pin 1 mm shorter than its hole is deep):
+//! region 1.39 against 3.18 mm² (2.29×), predicted time 0.20 against
+//! 1.37 s (6.69×), offset NEES 1.77 for 2, 99 of 100 succeed (the target is
+//! all of them). The failure, seed 73, is a 13 s search over the middle
+//! part, free on the base's pin, that drags it within that clearance and
+//! turns it by 45 mrad: its pin leaves the searched region
+//! (`exec/insert/drag.rs` models the drag for the beliefs afterwards, not
+//! for the search).
 //!
 //! Seeds: 4 in the debug default suite, 20 in release;
 //! `SIGMATASK_STACK_SEEDS=100 cargo test --release --test stack --

@@ -276,6 +276,7 @@ pub(super) fn place(
                 face_normal: top.axis,
                 face,
                 target_draws: None,
+                pinned: None,
             };
             seated(
                 ctx,
@@ -285,6 +286,7 @@ pub(super) fn place(
                 link.as_ref(),
                 &mut out.log,
             )?
+            .0
         }
     };
     ctx.store.set(

@@ -386,9 +386,10 @@ pub(super) fn release(
             )
         }
     };
-    let in_base = match ctx.store.seat_of(&name).cloned() {
-        Some(seat) => seated(ctx, &name, &seat, in_base, link.as_ref(), &mut out.log)?,
-        None => in_base,
+    let seat = ctx.store.seat_of(&name).cloned();
+    let (in_base, sat_on) = match &seat {
+        Some(seat) => seated(ctx, &name, seat, in_base, link.as_ref(), &mut out.log)?,
+        None => (in_base, None),
     };
     ctx.store.set(
         &name,
@@ -399,6 +400,17 @@ pub(super) fn release(
             robot: None,
         },
     );
+    // The seat keeps the target's draws each particle now sits on (a later
+    // press on the part moves it about them: `insert`'s drag).
+    if let Some(seat) = seat {
+        ctx.store.seat(
+            &name,
+            Some(Seat {
+                target_draws: sat_on,
+                ..seat
+            }),
+        );
+    }
     Ok(StepOutcome::Ok)
 }
 
@@ -410,11 +422,15 @@ pub(super) fn release(
 const SEAT_SIGMA_HEIGHT: f64 = 5e-6;
 const SEAT_SIGMA_TILT: f64 = 5e-5;
 
+/// The target's draws a released part's particles were seated on, one each.
+type SeatDraws = Vec<Isometry3<f64>>;
+
 /// A released part conditioned on its face sitting on the target's: each
 /// particle on the face of a draw of the target, drawn through the camera
 /// the particle was drawn with when both share it (so the released part
 /// keeps the target's height and tilts, with their correlation); a
 /// Gaussian on the target's mean face, the target's σ added to the face's.
+/// With particles, also the target's draws they were seated on, one each.
 pub(super) fn seated(
     ctx: &mut Context<'_>,
     name: &str,
@@ -422,7 +438,7 @@ pub(super) fn seated(
     released: Representation,
     link: Option<&CameraLink>,
     log: &mut StepLog,
-) -> Result<Representation, ExecError> {
+) -> Result<(Representation, Option<SeatDraws>), ExecError> {
     let target = ctx.store.get(&seat.target).cloned().ok_or_else(|| {
         ExecError::Internal(format!(
             "{name} sits on {}, which has no belief",
@@ -433,7 +449,7 @@ pub(super) fn seated(
     match released {
         Representation::Gaussian(g) => {
             let Some((_, t)) = ctx.store.gaussian(&seat.target, &fit, Some(log)) else {
-                return Ok(Representation::Gaussian(g));
+                return Ok((Representation::Gaussian(g), None));
             };
             let normal = t.mean().rotation * seat.face_normal;
             let plane = Plane {
@@ -448,8 +464,9 @@ pub(super) fn seated(
                 "{name}: seated on {}'s face, the target's σ added to the face's (their correlation dropped)",
                 seat.target
             ));
-            Ok(Representation::Gaussian(
-                Rest::set_down(&g, seat.face, plane).posterior(&g),
+            Ok((
+                Representation::Gaussian(Rest::set_down(&g, seat.face, plane).posterior(&g)),
+                None,
             ))
         }
         Representation::Particles(particles) => {
@@ -508,9 +525,12 @@ pub(super) fn seated(
                     Rest::set_down(&prior, seat.face, plane).condition_draw(pose, &mut ctx.rng)
                 })
                 .collect();
-            Ok(Representation::Particles(
-                Particles::from_log_weights(poses, particles.weights().log_values().to_vec())
-                    .map_err(|e| ExecError::Internal(e.to_string()))?,
+            Ok((
+                Representation::Particles(
+                    Particles::from_log_weights(poses, particles.weights().log_values().to_vec())
+                        .map_err(|e| ExecError::Internal(e.to_string()))?,
+                ),
+                Some(targets),
             ))
         }
     }
@@ -1057,6 +1077,7 @@ mod tests {
                         name: "-z",
                     },
                     target_draws: None,
+                    pinned: None,
                 }),
             );
             let done = finish(ctx, StepDetails::Release, |ctx, out| release(ctx, 0, out));

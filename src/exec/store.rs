@@ -230,8 +230,23 @@ pub struct Seat {
     pub face: crate::estimate::surface::Face,
     /// Draws of the target made jointly with the seated part's particles,
     /// one per particle (an insertion's fusion leaves them): the release
-    /// seats each particle on its own draw.
+    /// seats each particle on its own draw, and keeps them. Replacing the
+    /// seated part's belief ([`BeliefStore::set`]) drops them: they were
+    /// aligned with the particles replaced.
     pub target_draws: Option<Vec<Isometry3<f64>>>,
+    /// When a pin holds the seated part (an insertion) rather than friction
+    /// alone (`place onto`).
+    pub pinned: Option<Pinned>,
+}
+
+/// A seated part held on the target's feature axis (through the seat's
+/// `face_point`, along its `face_normal`) to a clearance.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pinned {
+    /// The seated part's feature point on the axis (its own frame, m).
+    pub point: nalgebra::Vector3<f64>,
+    /// The radial clearance about the axis (m).
+    pub clearance: f64,
 }
 
 /// Particles drawn through a camera (`own[k]` the camera pose particle `k`
@@ -369,9 +384,13 @@ impl BeliefStore {
         }
     }
 
-    /// Replaces the belief about a part.
+    /// Replaces the belief about a part. Its seat's target draws, aligned
+    /// with the particles replaced, are dropped.
     pub fn set(&mut self, part: &str, belief: PartBelief) {
         self.beliefs.insert(part.to_string(), belief);
+        if let Some(seat) = self.seats.get_mut(part) {
+            seat.target_draws = None;
+        }
     }
 
     /// Records that `part` sits on another ([`Seat`]), or that it no longer

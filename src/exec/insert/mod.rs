@@ -47,6 +47,7 @@
 //! (`plan.rs`: the plan in the executor and its record), [`approach`] and
 //! [`search`] (`search.rs`: the motions), [`push_home`], [`fuse::fuse`].
 
+mod drag;
 mod fuse;
 mod plan;
 mod search;
@@ -55,7 +56,7 @@ use crate::belief::PoseGaussian;
 use crate::cell::{FeatureGeometry, GuardedMove, GuardedOutcome, PartGeometry, StopCondition};
 use crate::check::Insert;
 use crate::estimate::surface::Face;
-use crate::exec::store::{PartBelief, Seat};
+use crate::exec::store::{PartBelief, Pinned, Seat};
 use crate::exec::trace::StepOutcome;
 use crate::exec::{Context, ExecError, Step, Stop};
 use crate::plan::insert::{PairPoints, clearance, feature_end};
@@ -232,6 +233,10 @@ pub(super) fn insert(
     };
     let start = approach(ctx, &s, &plan)?;
     let searched = search(ctx, insert, &s, &plan, start, out)?;
+    if out.record.path_length_m.is_some_and(|l| l > 0.0) {
+        let pressed = out.record.search_time_s.unwrap_or(0.0);
+        drag::drag(ctx, &s.target.name, pressed, &mut out.log);
+    }
     let record = &mut out.record;
     if !searched.found {
         let covered_mass = covered_mass(&plan, &searched);
@@ -289,6 +294,10 @@ pub(super) fn insert(
                 name: if m.z >= 0.0 { "+z" } else { "-z" },
             },
             target_draws: Some(fused.target_draws),
+            pinned: Some(Pinned {
+                point: *m,
+                clearance: s.clearance,
+            }),
         }),
     );
     // In, the relative position is known to the clearance: on the circle
