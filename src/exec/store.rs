@@ -536,4 +536,66 @@ mod tests {
         );
         assert!((back.cov_trans()[(0, 0)] / 1e-6 - 1.0).abs() < 0.1);
     }
+
+    /// A seat's draws are aligned with the seated part's particles: a new
+    /// belief drops them, the seat itself (and its pin) stays.
+    #[test]
+    fn a_new_belief_drops_the_seat_draws_aligned_with_the_old_one() {
+        let belief = || {
+            let g = PoseGaussian::new(
+                Isometry3::identity(),
+                Matrix3::identity() * 1e-6,
+                Matrix3::identity() * 1e-8,
+            )
+            .expect("valid");
+            let p = g.sample(10, &mut StdRng::seed_from_u64(1));
+            PartBelief::new(Frame::Base, Representation::Particles(p))
+        };
+        let mut store = BeliefStore::new();
+        store.set("mid", belief());
+        let pinned = Pinned {
+            point: nalgebra::Vector3::new(0.0, 0.0, -0.03),
+            clearance: 5e-4,
+        };
+        store.seat(
+            "mid",
+            Some(Seat {
+                target: "base".into(),
+                face_point: nalgebra::Vector3::new(0.0, 0.0, 0.03),
+                face_normal: nalgebra::Vector3::z(),
+                face: crate::estimate::surface::Face {
+                    axis: -nalgebra::Vector3::z(),
+                    half: 0.03,
+                    name: "-z",
+                },
+                target_draws: Some(vec![Isometry3::identity(); 10]),
+                pinned: Some(pinned),
+            }),
+        );
+        assert_eq!(
+            store
+                .seat_of("mid")
+                .and_then(|s| s.target_draws.as_ref())
+                .map(Vec::len),
+            Some(10)
+        );
+        store.set("mid", belief());
+        let seat = store.seat_of("mid").expect("still seated");
+        assert!(seat.target_draws.is_none());
+        assert_eq!(seat.pinned, Some(pinned));
+        // Another part's belief leaves it alone.
+        store.seat(
+            "mid",
+            Some(Seat {
+                target_draws: Some(vec![Isometry3::identity(); 10]),
+                ..seat.clone()
+            }),
+        );
+        store.set("base", belief());
+        assert!(
+            store
+                .seat_of("mid")
+                .is_some_and(|s| s.target_draws.is_some())
+        );
+    }
 }
