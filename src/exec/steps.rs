@@ -425,6 +425,49 @@ const SEAT_SIGMA_TILT: f64 = 5e-5;
 /// The target's draws a released part's particles were seated on, one each.
 type SeatDraws = Vec<Isometry3<f64>>;
 
+/// Where the draws of the part a seated part sits on come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum SupportSource {
+    /// The seat's own: the draws each particle was seated on.
+    Seated,
+    /// Drawn through the camera the seated part's particles were drawn
+    /// with.
+    SharedCamera,
+    /// Drawn afresh, independent of the seated part's particles.
+    Independent,
+}
+
+/// `n` draws of `support` (the part a seated part sits on), one per
+/// particle of the seated part: the seat's own draws when they are aligned
+/// with those particles, else through the camera both share (`link`, the
+/// seated part's), else independent ones (also with
+/// [`ExecConfig::independent`](super::ExecConfig)).
+pub(super) fn support_draws(
+    ctx: &mut Context<'_>,
+    support: &PartBelief,
+    seat: &Seat,
+    link: Option<&CameraLink>,
+    n: usize,
+) -> (Vec<Isometry3<f64>>, SupportSource) {
+    if let Some(draws) = seat.target_draws.clone().filter(|d| d.len() == n) {
+        return (draws, SupportSource::Seated);
+    }
+    if let Some(CameraLink::Drawn {
+        camera,
+        base_from_camera,
+    }) = link
+        && base_from_camera.len() == n
+        && !ctx.config.independent
+        && let Some(draws) = jointly_with_camera(support, camera, base_from_camera, &mut ctx.rng)
+    {
+        return (draws, SupportSource::SharedCamera);
+    }
+    (
+        support.draws(n, &mut ctx.rng).poses,
+        SupportSource::Independent,
+    )
+}
+
 /// A released part conditioned on its face sitting on the target's: each
 /// particle on the face of a draw of the target, drawn through the camera
 /// the particle was drawn with when both share it (so the released part
@@ -471,43 +514,21 @@ pub(super) fn seated(
         }
         Representation::Particles(particles) => {
             let n = particles.len();
-            let aligned = seat.target_draws.clone().filter(|d| d.len() == n);
-            let shared = match (aligned.is_some(), link) {
-                (true, _) => None,
-                (
-                    false,
-                    Some(CameraLink::Drawn {
-                        camera,
-                        base_from_camera,
-                    }),
-                ) if base_from_camera.len() == n && !ctx.config.independent => {
-                    jointly_with_camera(&target, camera, base_from_camera, &mut ctx.rng)
-                }
-                _ => None,
-            };
-            let targets = match (aligned, shared) {
-                (Some(targets), _) => {
-                    log.approximations.push(format!(
-                        "{name}: seated on {}'s face, each particle on the target's draw the insertion fused it with",
-                        seat.target
-                    ));
-                    targets
-                }
-                (None, Some(targets)) => {
-                    log.approximations.push(format!(
-                        "{name}: seated on {}'s face, drawn through the camera they share",
-                        seat.target
-                    ));
-                    targets
-                }
-                (None, None) => {
-                    log.approximations.push(format!(
-                        "{name}: seated on {}'s face, its draws taken as independent of {name}'s",
-                        seat.target
-                    ));
-                    target.draws(n, &mut ctx.rng).poses
-                }
-            };
+            let (targets, source) = support_draws(ctx, &target, seat, link, n);
+            log.approximations.push(match source {
+                SupportSource::Seated => format!(
+                    "{name}: seated on {}'s face, each particle on the target's draw the insertion fused it with",
+                    seat.target
+                ),
+                SupportSource::SharedCamera => format!(
+                    "{name}: seated on {}'s face, drawn through the camera they share",
+                    seat.target
+                ),
+                SupportSource::Independent => format!(
+                    "{name}: seated on {}'s face, its draws taken as independent of {name}'s",
+                    seat.target
+                ),
+            });
             let prior = particles
                 .fit_gaussian()
                 .map_err(|e| ExecError::Internal(e.to_string()))?;

@@ -20,9 +20,8 @@
 //! the face are kept. The target's offset from its own pin is then known
 //! only to the clearance, and the insertion's fusion tells where it went.
 
-use crate::exec::store::{
-    CameraLink, Frame, PartBelief, Representation, Seat, jointly_with_camera,
-};
+use crate::exec::steps::{SupportSource, support_draws};
+use crate::exec::store::{Frame, PartBelief, Representation, Seat};
 use crate::exec::{Context, StepLog};
 use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
 use rand::RngExt;
@@ -58,20 +57,11 @@ pub(super) fn drag(ctx: &mut Context<'_>, target: &str, pressed: f64, log: &mut 
         return;
     };
     let n = particles.len();
-    let (supports, how) = match seat.target_draws.clone().filter(|d| d.len() == n) {
-        Some(draws) => (draws, "the draws it was seated on"),
-        None => match &belief.link {
-            Some(CameraLink::Drawn {
-                camera,
-                base_from_camera,
-            }) if base_from_camera.len() == n && !ctx.config.independent => {
-                match jointly_with_camera(&support, camera, base_from_camera, &mut ctx.rng) {
-                    Some(draws) => (draws, "draws through the camera they share"),
-                    None => (support.draws(n, &mut ctx.rng).poses, "independent draws"),
-                }
-            }
-            _ => (support.draws(n, &mut ctx.rng).poses, "independent draws"),
-        },
+    let (supports, source) = support_draws(ctx, &support, &seat, belief.link.as_ref(), n);
+    let how = match source {
+        SupportSource::Seated => "the draws it was seated on",
+        SupportSource::SharedCamera => "draws through the camera they share",
+        SupportSource::Independent => "independent draws",
     };
     let poses: Vec<Isometry3<f64>> = particles
         .poses()
