@@ -213,6 +213,13 @@ pub struct ProbeDescription {
     /// included (repeatability, detection, the part's form error) (m).
     #[serde(default = "default_touch_sigma")]
     pub position_sigma_m: f64,
+    /// σ of how far a part that is not clamped to the table moves under
+    /// one touch (m): added to `position_sigma_m` (in quadrature) for such a
+    /// part. The default is the sim's: the free prism of
+    /// `tests/data/exec/touch_mesh.task` slides 18 µm (x) and 13 µm (y) rms
+    /// in its own frame over six touches (100 seeds), about 6 µm a touch.
+    #[serde(default = "default_free_part_sigma")]
+    pub free_part_sigma_m: f64,
     /// σ of the contact normal read from the force's direction (rad).
     #[serde(default = "default_normal_sigma")]
     pub normal_sigma_rad: f64,
@@ -239,6 +246,9 @@ fn default_reach() -> f64 {
 fn default_touch_sigma() -> f64 {
     10e-6
 }
+fn default_free_part_sigma() -> f64 {
+    6e-6
+}
 fn default_normal_sigma() -> f64 {
     0.1
 }
@@ -259,6 +269,7 @@ impl Default for ProbeDescription {
             tip_offset_m: default_tip_offset(),
             reach_m: default_reach(),
             position_sigma_m: default_touch_sigma(),
+            free_part_sigma_m: default_free_part_sigma(),
             normal_sigma_rad: default_normal_sigma(),
             trigger_force_n: default_trigger(),
             speed_m_s: default_touch_speed(),

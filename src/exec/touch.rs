@@ -57,10 +57,21 @@ pub(super) fn touch(
         PartShape::Box(size) => TouchShape::Box(size / 2.0),
         PartShape::Mesh(mesh) => TouchShape::Mesh(Arc::new(TouchMesh::new(mesh.clone()))),
     };
+    // A part not clamped to the table moves a little under each touch,
+    // which no reading sees: its touches are that much less certain.
+    let sigma_position = if geometry.fixed {
+        probe.position_sigma_m
+    } else {
+        out.log.approximations.push(format!(
+            "{name} is not clamped: each touch's σ includes {:.1} µm for the part's own move under the probe (the cell's free_part_sigma_m), independent per touch and alike along every normal",
+            probe.free_part_sigma_m * 1e6
+        ));
+        probe.position_sigma_m.hypot(probe.free_part_sigma_m)
+    };
     let model = ProximityModel {
         shape,
         tip_radius: probe.tip_radius_m,
-        sigma_position: probe.position_sigma_m,
+        sigma_position,
         sigma_normal: probe.normal_sigma_rad,
         outlier_distance: OUTLIER_SIGMAS,
     };
