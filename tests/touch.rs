@@ -476,3 +476,51 @@ fn touch_localize_in_the_sim_is_accurate_and_honest() {
     // The median, which one failed run cannot move: χ²₆'s is 5.35.
     assert!((median - 5.35).abs() <= 1.0, "{median}");
 }
+
+/// The `touch localize` step on the free hexagonal prism of
+/// `tests/data/exec/touch_mesh.task` in the simulated cell, over 20 seeds:
+/// the prism is not clamped and slides some 20 µm under the probe, which
+/// the cell's `free_part_sigma_m` widens each touch for. Over these seeds
+/// the mean NEES is 8.25 without it, 6.18 with it. The band is 2σ of a
+/// mean of 20 χ²₆ (σ 0.77); over 100 seeds the mean is 5.93 and 95 % are
+/// inside (`sigmatask run tests/data/exec/touch_mesh.task --seed S --json`
+/// for S in 0..100, the touch record's `true_nees`).
+#[test]
+fn touch_localize_of_a_free_mesh_part_in_the_sim_is_honest() {
+    let traces = runs::traces("tests/data/exec/touch_mesh.task", None, 20);
+    let mut runs = Vec::new();
+    for trace in &traces {
+        let step = &trace.steps[1];
+        assert!(
+            step.outcome.is_ok(),
+            "seed {}: {:?}",
+            trace.seed,
+            step.outcome
+        );
+        assert!(
+            step.approximations
+                .iter()
+                .any(|a| a.contains("is not clamped")),
+            "seed {}: the widening is in the trace",
+            trace.seed
+        );
+        let d = step.details.touch().expect("a touch");
+        runs.push(Run {
+            translation_error: d.true_error_m.expect("truth"),
+            rotation_error: d.true_error_rad.expect("truth"),
+            nees: d.true_nees.expect("truth"),
+            outliers: 0,
+            contradictory: false,
+        });
+    }
+    let (within, nees, inside, worst) = summary(&runs);
+    println!(
+        "free prism, 20 seeds: {:.0} % within 0.5 mm / 0.5°, worst {:.3} mm, mean NEES {nees:.2} (dof 6), {:.0} % inside the 95 % region",
+        within * 100.0,
+        worst * 1e3,
+        inside * 100.0
+    );
+    assert_eq!(within, 1.0);
+    assert!((4.45..=7.55).contains(&nees), "{nees}");
+    assert!(inside >= 0.9, "{inside}");
+}
