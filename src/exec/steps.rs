@@ -994,6 +994,110 @@ mod tests {
         body(&mut ctx)
     }
 
+    /// A seat on `obj1`, with `draws` of it aligned with the seated part.
+    fn seat_on_obj1(draws: Option<Vec<Isometry3<f64>>>) -> Seat {
+        Seat {
+            target: "obj1".into(),
+            face_point: Vector3::new(0.0, 0.0, 0.055),
+            face_normal: Vector3::z(),
+            face: crate::estimate::surface::Face {
+                axis: -Vector3::z(),
+                half: 0.055,
+                name: "-z",
+            },
+            target_draws: draws,
+            pinned: None,
+        }
+    }
+
+    #[test]
+    fn the_support_is_drawn_from_the_seat_then_through_the_shared_camera_then_afresh() {
+        let n = 4;
+        // Camera draws a metre apart, and a support located by that camera
+        // to 1 µm: a draw through the camera lies by its own camera draw.
+        let cameras: Vec<Isometry3<f64>> = (0..n)
+            .map(|i| Isometry3::translation(i as f64, 0.0, 1.0))
+            .collect();
+        let seen = PoseGaussian::new(
+            Isometry3::translation(0.0, 0.0, -0.9),
+            Matrix3::identity() * 1e-12,
+            Matrix3::identity() * 1e-12,
+        )
+        .expect("valid");
+        let support = PartBelief {
+            link: Some(CameraLink::Located {
+                camera: "camera".into(),
+                camera_from_part: seen,
+                rest: None,
+            }),
+            ..PartBelief::new(Frame::Base, Representation::Gaussian(located()))
+        };
+        let drawn = CameraLink::Drawn {
+            camera: "camera".into(),
+            base_from_camera: cameras.clone(),
+        };
+        let own: Vec<Isometry3<f64>> = (0..n)
+            .map(|i| Isometry3::translation(0.0, i as f64, 0.0))
+            .collect();
+        let mut cell = ScriptedCell::new();
+        with_context(
+            &mut cell,
+            Representation::Gaussian(held_gaussian()),
+            |ctx| {
+                // The seat's own draws, aligned one to one, come first.
+                let (draws, source) = support_draws(
+                    ctx,
+                    &support,
+                    &seat_on_obj1(Some(own.clone())),
+                    Some(&drawn),
+                    n,
+                );
+                assert_eq!(source, SupportSource::Seated);
+                assert_eq!(draws, own);
+                // Draws of another count are not aligned: through the camera.
+                let (draws, source) = support_draws(
+                    ctx,
+                    &support,
+                    &seat_on_obj1(Some(own[..2].to_vec())),
+                    Some(&drawn),
+                    n,
+                );
+                assert_eq!(source, SupportSource::SharedCamera);
+                for (draw, camera) in draws.iter().zip(&cameras) {
+                    let expected = camera.translation.vector - Vector3::new(0.0, 0.0, 0.9);
+                    assert!((draw.translation.vector - expected).norm() < 1e-4);
+                }
+                // No camera shared: independent draws of the support's belief.
+                let (draws, source) = support_draws(ctx, &support, &seat_on_obj1(None), None, n);
+                assert_eq!(source, SupportSource::Independent);
+                assert_eq!(draws.len(), n);
+                assert!(draws.iter().all(|d| {
+                    (d.translation.vector - located().mean().translation.vector).norm() < 0.05
+                }));
+            },
+        );
+        // The comparison switch takes every pair as independent.
+        let description = CellDescription::builtin();
+        let config = ExecConfig {
+            independent: true,
+            ..ExecConfig::default()
+        };
+        let mut ctx = Context {
+            description: &description,
+            config: &config,
+            geometry: vec![part()],
+            shapes: vec![PartShape::Box(part().size)],
+            symmetries: vec![vec![Isometry3::identity()]],
+            store: BeliefStore::new(),
+            rng: rand::rngs::StdRng::seed_from_u64(1),
+            cell: &mut cell,
+            cell_wall: 0.0,
+            calibrated: Default::default(),
+        };
+        let (_, source) = support_draws(&mut ctx, &support, &seat_on_obj1(None), Some(&drawn), n);
+        assert_eq!(source, SupportSource::Independent);
+    }
+
     fn tool() -> Isometry3<f64> {
         Isometry3::from_parts(
             Translation3::new(0.5, 0.1, 0.2),
