@@ -4,10 +4,12 @@
 //! start) never exceed the cell's `[limits]`.
 //!
 //! Trials per task: 100 in a release build (`.ci/run` runs `cargo test
-//! --release --test limits`), 10 in the debug default suite (which runs the
-//! sim several times slower); `SIGMATASK_LIMIT_TRIALS=N` sets it. The
-//! documented long run: `SIGMATASK_LIMIT_TRIALS=1000 cargo test --release
-//! --test limits -- --nocapture` (it prints the worst figures per task).
+//! --release --test limits`); the debug default suite leaves these tests to
+//! that run (they cost it 139 s for 10 trials each, the sim being several
+//! times slower there), unless asked with `--ignored`, then 10 trials each.
+//! `SIGMATASK_LIMIT_TRIALS=N` sets the count. The documented long run:
+//! `SIGMATASK_LIMIT_TRIALS=1000 cargo test --release --test limits --
+//! --nocapture` (it prints the worst figures per task).
 
 #[path = "common/runs.rs"]
 mod runs;
@@ -44,6 +46,10 @@ fn within_limits_of(task: &str, n: u64) {
 }
 
 #[test]
+#[cfg_attr(
+    debug_assertions,
+    ignore = "run in release: cargo test --release --test limits"
+)]
 fn stack_stays_within_the_limits() {
     // Three parts and two insertions: a quarter of the trials in the debug
     // suite, which runs the sim several times slower.
@@ -59,6 +65,10 @@ fn stack_stays_within_the_limits() {
 }
 
 #[test]
+#[cfg_attr(
+    debug_assertions,
+    ignore = "run in release: cargo test --release --test limits"
+)]
 fn hexagon_stays_within_the_limits() {
     // A mesh part registered without a prior (24 starts) costs a second
     // of compute per run: a quarter of the trials.
@@ -66,26 +76,46 @@ fn hexagon_stays_within_the_limits() {
 }
 
 #[test]
+#[cfg_attr(
+    debug_assertions,
+    ignore = "run in release: cargo test --release --test limits"
+)]
 fn place_stays_within_the_limits() {
     within_limits("tasks/place.task");
 }
 
 #[test]
+#[cfg_attr(
+    debug_assertions,
+    ignore = "run in release: cargo test --release --test limits"
+)]
 fn single_pin_stays_within_the_limits() {
     within_limits("tasks/single_pin.task");
 }
 
 #[test]
+#[cfg_attr(
+    debug_assertions,
+    ignore = "run in release: cargo test --release --test limits"
+)]
 fn double_pin_stays_within_the_limits() {
     within_limits("tasks/double_pin.task");
 }
 
 #[test]
+#[cfg_attr(
+    debug_assertions,
+    ignore = "run in release: cargo test --release --test limits"
+)]
 fn double_pin_rotation_stays_within_the_limits() {
     within_limits("tasks/double_pin_rotation.task");
 }
 
 #[test]
+#[cfg_attr(
+    debug_assertions,
+    ignore = "run in release: cargo test --release --test limits"
+)]
 fn perception_stays_within_the_limits() {
     within_limits("tasks/perception.task");
 }
