@@ -408,6 +408,31 @@ fn a_wrong_contact_is_outvoted_or_reported() {
 #[path = "common/runs.rs"]
 mod runs;
 
+/// Each trace's touch (its second step, which must have succeeded) against
+/// the truth.
+fn touch_runs(traces: &[sigmatask::exec::Trace]) -> Vec<Run> {
+    traces
+        .iter()
+        .map(|trace| {
+            let step = &trace.steps[1];
+            assert!(
+                step.outcome.is_ok(),
+                "seed {}: {:?}",
+                trace.seed,
+                step.outcome
+            );
+            let d = step.details.touch().expect("a touch");
+            Run {
+                translation_error: d.true_error_m.expect("truth"),
+                rotation_error: d.true_error_rad.expect("truth"),
+                nees: d.true_nees.expect("truth"),
+                outliers: 0,
+                contradictory: false,
+            }
+        })
+        .collect()
+}
+
 /// The `touch localize` step in the simulated cell over 200 seeds, from
 /// the rough camera's 5 mm / 5° belief: accuracy against the truth and
 /// honesty of the full 6 × 6 covariance.
@@ -431,24 +456,7 @@ fn touch_localize_in_the_sim_is_accurate_and_honest() {
     println!(
         "the series' own mode won in {series} of 200 (else the planner's); a rival pose within 3 nats in {rivals}"
     );
-    let mut runs = Vec::new();
-    for trace in &traces {
-        let step = &trace.steps[1];
-        assert!(
-            step.outcome.is_ok(),
-            "seed {}: {:?}",
-            trace.seed,
-            step.outcome
-        );
-        let d = step.details.touch().expect("a touch");
-        runs.push(Run {
-            translation_error: d.true_error_m.expect("truth"),
-            rotation_error: d.true_error_rad.expect("truth"),
-            nees: d.true_nees.expect("truth"),
-            outliers: 0,
-            contradictory: false,
-        });
-    }
+    let runs = touch_runs(&traces);
     for (seed, r) in runs.iter().enumerate() {
         if r.translation_error > 0.5e-3 || r.rotation_error > 0.5f64.to_radians() {
             println!(
@@ -488,31 +496,17 @@ fn touch_localize_in_the_sim_is_accurate_and_honest() {
 #[test]
 fn touch_localize_of_a_free_mesh_part_in_the_sim_is_honest() {
     let traces = runs::traces("tests/data/exec/touch_mesh.task", None, 20);
-    let mut runs = Vec::new();
     for trace in &traces {
-        let step = &trace.steps[1];
         assert!(
-            step.outcome.is_ok(),
-            "seed {}: {:?}",
-            trace.seed,
-            step.outcome
-        );
-        assert!(
-            step.approximations
+            trace.steps[1]
+                .approximations
                 .iter()
                 .any(|a| a.contains("is not clamped")),
             "seed {}: the widening is in the trace",
             trace.seed
         );
-        let d = step.details.touch().expect("a touch");
-        runs.push(Run {
-            translation_error: d.true_error_m.expect("truth"),
-            rotation_error: d.true_error_rad.expect("truth"),
-            nees: d.true_nees.expect("truth"),
-            outliers: 0,
-            contradictory: false,
-        });
     }
+    let runs = touch_runs(&traces);
     let (within, nees, inside, worst) = summary(&runs);
     println!(
         "free prism, 20 seeds: {:.0} % within 0.5 mm / 0.5°, worst {:.3} mm, mean NEES {nees:.2} (dof 6), {:.0} % inside the 95 % region",

@@ -975,13 +975,22 @@ mod tests {
         held: Representation,
         body: impl FnOnce(&mut Context<'_>) -> T,
     ) -> T {
+        with_config(cell, held, &ExecConfig::default(), body)
+    }
+
+    /// [`with_context`] under `config`.
+    fn with_config<T>(
+        cell: &mut dyn Cell,
+        held: Representation,
+        config: &ExecConfig,
+        body: impl FnOnce(&mut Context<'_>) -> T,
+    ) -> T {
         let description = CellDescription::builtin();
-        let config = ExecConfig::default();
         let mut store = BeliefStore::new();
         store.set("obj2", PartBelief::new(Frame::Gripper, held));
         let mut ctx = Context {
             description: &description,
-            config: &config,
+            config,
             geometry: vec![part()],
             shapes: vec![PartShape::Box(part().size)],
             symmetries: vec![vec![Isometry3::identity()]],
@@ -1077,24 +1086,16 @@ mod tests {
             },
         );
         // The comparison switch takes every pair as independent.
-        let description = CellDescription::builtin();
         let config = ExecConfig {
             independent: true,
             ..ExecConfig::default()
         };
-        let mut ctx = Context {
-            description: &description,
-            config: &config,
-            geometry: vec![part()],
-            shapes: vec![PartShape::Box(part().size)],
-            symmetries: vec![vec![Isometry3::identity()]],
-            store: BeliefStore::new(),
-            rng: rand::rngs::StdRng::seed_from_u64(1),
-            cell: &mut cell,
-            cell_wall: 0.0,
-            calibrated: Default::default(),
-        };
-        let (_, source) = support_draws(&mut ctx, &support, &seat_on_obj1(None), Some(&drawn), n);
+        let source = with_config(
+            &mut cell,
+            Representation::Gaussian(held_gaussian()),
+            &config,
+            |ctx| support_draws(ctx, &support, &seat_on_obj1(None), Some(&drawn), n).1,
+        );
         assert_eq!(source, SupportSource::Independent);
     }
 
