@@ -1,5 +1,7 @@
 //! The grasp model against the simulated cell's physics, on the same
 //! initial poses: what the quasi-static model predicts is what rapier does.
+//! The honesty of grasped beliefs over 200 seeds runs in a release build
+//! only (CI's release stage; `cargo test --release --test grasp`).
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use sigmatask::cell::description::PlacementDescription;
@@ -124,6 +126,10 @@ fn the_squeeze_model_predicts_the_sims_outcome() {
 }
 
 #[test]
+#[cfg_attr(
+    debug_assertions,
+    ignore = "run in release (CI's release stage): 200 seeds of the sim"
+)]
 fn grasped_beliefs_in_the_sim_are_honest() {
     // Over 200 seeded runs of locate + grasp in the built-in cell: the
     // closing direction's σ shrinks by at least 80 %, and the truth (the

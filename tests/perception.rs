@@ -1,10 +1,16 @@
 //! Perception in the simulated cell: the hand-eye calibration and the
-//! located beliefs through it are honest over 200 seeds.
+//! located beliefs through it are honest over 200 seeds. In a release build
+//! only (CI's release stage; `cargo test --release --test perception`): the
+//! debug build's sim is several times slower.
 
 #[path = "common/runs.rs"]
 mod runs;
 
 #[test]
+#[cfg_attr(
+    debug_assertions,
+    ignore = "run in release (CI's release stage): 200 seeds of the sim"
+)]
 fn calibrated_and_located_beliefs_are_honest() {
     let runs: Vec<(f64, f64)> = runs::traces("tests/data/exec/calibrate.task", None, 200)
         .iter()
@@ -39,6 +45,10 @@ fn calibrated_and_located_beliefs_are_honest() {
 }
 
 #[test]
+#[cfg_attr(
+    debug_assertions,
+    ignore = "run in release (CI's release stage): 100 seeds of the sim"
+)]
 fn beliefs_registered_from_point_clouds_are_honest() {
     // The built-in cell with its camera reporting point clouds: the box
     // registered to the cloud, the covariance by Monte Carlo over the

@@ -3,7 +3,10 @@
 //! from the true pose with the model's noise, and the Scaling Series'
 //! posterior judged against the truth (accuracy, NEES of the full 6 × 6
 //! covariance, robustness to a wrong contact); the mesh model of a box
-//! against the box's closed form.
+//! against the box's closed form. The statistics of `touch localize` in the
+//! simulated cell (200 seeds of a box, 100 of a free mesh part) run in a
+//! release build only (CI's release stage; `cargo test --release --test
+//! touch`).
 
 use nalgebra::{Isometry3, Matrix6, Point3, Translation3, Unit, UnitQuaternion, Vector3, Vector6};
 use rand::rngs::StdRng;
@@ -437,6 +440,10 @@ fn touch_runs(traces: &[sigmatask::exec::Trace]) -> Vec<Run> {
 /// the rough camera's 5 mm / 5° belief: accuracy against the truth and
 /// honesty of the full 6 × 6 covariance.
 #[test]
+#[cfg_attr(
+    debug_assertions,
+    ignore = "run in release (CI's release stage): 200 seeds of the sim"
+)]
 fn touch_localize_in_the_sim_is_accurate_and_honest() {
     let traces = runs::traces("tests/data/exec/touch.task", None, 200);
     let series = traces
@@ -486,16 +493,18 @@ fn touch_localize_in_the_sim_is_accurate_and_honest() {
 }
 
 /// The `touch localize` step on the free hexagonal prism of
-/// `tests/data/exec/touch_mesh.task` in the simulated cell, over 20 seeds:
+/// `tests/data/exec/touch_mesh.task` in the simulated cell, over 100 seeds:
 /// the prism is not clamped and slides some 20 µm under the probe, which
 /// the cell's `free_part_sigma_m` widens each touch for. Over these seeds
-/// the mean NEES is 8.25 without it, 6.18 with it. The band is 2σ of a
-/// mean of 20 χ²₆ (σ 0.77); over 100 seeds the mean is 5.93 and 95 % are
-/// inside (`sigmatask run tests/data/exec/touch_mesh.task --seed S --json`
-/// for S in 0..100, the touch record's `true_nees`).
+/// the mean NEES is 5.93 with it (95 % inside) and 7.44 without it. The
+/// band is 2σ of a mean of 100 χ²₆ (σ 0.35).
 #[test]
+#[cfg_attr(
+    debug_assertions,
+    ignore = "run in release (CI's release stage): 100 seeds of the sim"
+)]
 fn touch_localize_of_a_free_mesh_part_in_the_sim_is_honest() {
-    let traces = runs::traces("tests/data/exec/touch_mesh.task", None, 20);
+    let traces = runs::traces("tests/data/exec/touch_mesh.task", None, 100);
     for trace in &traces {
         assert!(
             trace.steps[1]
@@ -509,12 +518,12 @@ fn touch_localize_of_a_free_mesh_part_in_the_sim_is_honest() {
     let runs = touch_runs(&traces);
     let (within, nees, inside, worst) = summary(&runs);
     println!(
-        "free prism, 20 seeds: {:.0} % within 0.5 mm / 0.5°, worst {:.3} mm, mean NEES {nees:.2} (dof 6), {:.0} % inside the 95 % region",
+        "free prism, 100 seeds: {:.0} % within 0.5 mm / 0.5°, worst {:.3} mm, mean NEES {nees:.2} (dof 6), {:.0} % inside the 95 % region",
         within * 100.0,
         worst * 1e3,
         inside * 100.0
     );
     assert_eq!(within, 1.0);
-    assert!((4.45..=7.55).contains(&nees), "{nees}");
-    assert!(inside >= 0.9, "{inside}");
+    assert!((5.31..=6.69).contains(&nees), "{nees}");
+    assert!((0.90..=0.98).contains(&inside), "{inside}");
 }
