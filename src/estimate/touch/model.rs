@@ -76,6 +76,19 @@ impl TouchMesh {
         }
     }
 
+    /// The signed distance of `c` (part frame) to the surface, its
+    /// gradient and the planar face its nearest point is on, found among
+    /// the planar faces and their creases ([`PlanarFaces::signed_distance`]);
+    /// the triangles' BVH answers only for a point that is not finite.
+    pub fn signed_distance(&self, c: &Vector3<f64>) -> (f64, Vector3<f64>, usize) {
+        if let Some(answer) = self.faces.signed_distance(c) {
+            return answer;
+        }
+        let (distance, gradient, triangle) = self.mesh.signed_distance_on(c);
+        let face = self.faces.face_of_triangle(triangle).unwrap_or(0);
+        (distance, gradient, face)
+    }
+
     /// The planar faces.
     pub fn faces(&self) -> &[PlanarFace] {
         self.faces.faces()
@@ -275,7 +288,7 @@ impl ProximityModel {
         c: &Vector3<f64>,
         n: &Vector3<f64>,
     ) -> (usize, f64, [f64; 4]) {
-        let (distance, gradient, triangle) = mesh.mesh.signed_distance_on(c);
+        let (distance, gradient, face) = mesh.signed_distance(c);
         let dn = n - gradient;
         let r = [
             (distance - model.tip_radius) / model.sigma_position,
@@ -283,7 +296,6 @@ impl ProximityModel {
             dn.y / model.sigma_normal,
             dn.z / model.sigma_normal,
         ];
-        let face = mesh.faces.face_of_triangle(triangle).unwrap_or(0);
         (face, r.iter().map(|v| v * v).sum(), r)
     }
 
@@ -382,7 +394,7 @@ impl ProximityModel {
 
     fn mesh_miss_depth(&self, mesh: &TouchMesh, a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
         let r = self.tip_radius;
-        let depth = |t: f64| r - mesh.mesh.signed_distance(&(a + (b - a) * t)).0;
+        let depth = |t: f64| r - mesh.signed_distance(&(a + (b - a) * t)).0;
         let length = (b - a).norm();
         let steps = ((length / (0.25 * r)).ceil() as usize).clamp(1, 10_000);
         let (best, farthest) = (0..=steps)
