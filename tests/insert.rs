@@ -10,6 +10,9 @@ use sigmatask::cell::{
 use sigmatask::exec::{ExecConfig, Refusal, RunOutcome, StepOutcome, run};
 use std::path::Path;
 
+#[path = "common/runs.rs"]
+mod runs;
+
 fn compiled(relative: &str) -> sigmatask::Compiled {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(relative);
     let source = std::fs::read_to_string(&path).expect("task");
@@ -36,6 +39,41 @@ fn run_in_sim(compiled: &sigmatask::Compiled, seed: u64) -> sigmatask::exec::Tra
         ..Default::default()
     };
     run(task, &compiled.cell, &mut cell, &config).expect("runs")
+}
+
+/// The insertion as a measurement (`exec/insert/fuse.rs`) reaches the
+/// clamped target: over 100 seeds of `tasks/single_pin.task`, obj1's belief
+/// after the insertion against the sim's truth has a mean NEES within 2σ of
+/// a mean of 100 χ²₆ (5.31–6.69) and 90–98 % inside its 95 % region. With
+/// the rim's σ = c/√2 per axis taken before the disc's c/2, the mean was
+/// 5.25 (its x axis's (err/σ)² 0.50).
+#[test]
+#[cfg_attr(
+    debug_assertions,
+    ignore = "run in release (CI's release stage): 100 seeds of the sim"
+)]
+fn the_insertion_fuses_honestly_into_the_clamped_target() {
+    let traces = runs::traces("tasks/single_pin.task", None, 100);
+    let nees: Vec<f64> = traces
+        .iter()
+        .map(|trace| {
+            assert_eq!(trace.outcome, RunOutcome::Succeeded, "seed {}", trace.seed);
+            let insert = trace
+                .steps
+                .iter()
+                .find(|s| s.details.insert().is_some())
+                .expect("the insertion");
+            insert.parts["obj1"].nees.expect("the sim knows the truth")
+        })
+        .collect();
+    let mean = nees.iter().sum::<f64>() / nees.len() as f64;
+    let inside = nees.iter().filter(|&&e| e < 12.592).count() as f64 / nees.len() as f64;
+    println!(
+        "single_pin, 100 seeds: obj1 after the insertion NEES {mean:.2} / 6, {:.0} % inside",
+        inside * 100.0
+    );
+    assert!((5.31..=6.69).contains(&mean), "mean NEES {mean}");
+    assert!((0.90..=0.98).contains(&inside), "inside {inside}");
 }
 
 #[test]

@@ -2,15 +2,16 @@
 //!
 //! Home, the held feature stands on the target feature's axis to within
 //! the clearance `c`: its offset from the axis, in the target's frame, is
-//! taken as uniform on the circle of radius `c`, σ = c/√2 per axis (with
+//! taken as uniform over the disc of radius `c`, σ = c/2 per axis (with
 //! two pins, the second pair's offset too, which fixes the turn about the
-//! first). Not the disc's c/2: pressed home the part mostly rests against
-//! the pin, on the rim (in the sim at c = 0.5 mm over 60 seeds of
-//! `tasks/single_pin.task`: σ 0.35 mm across the part's short side, 0.21 mm
-//! along its long one, never beyond c). The
-//! update is an ensemble Kalman filter over joint draws of the two parts:
-//! each held particle in the base through the tool with the arm's error it
-//! keeps, with a draw of the target made through the camera the particle
+//! first). Measured in the sim at c = 0.5 mm over 100 seeds of
+//! `tasks/single_pin.task`, seated: 0.19 mm rms across the target's short
+//! side, 0.29 mm along its long one, 0.34 mm radial (the disc's c/√2),
+//! never beyond c. The rim's c/√2 per axis, taken before, left the
+//! clamped target's x conservative after the insertion ((err/σ)² 0.50).
+//! The update is an ensemble Kalman filter over joint draws of the two
+//! parts: each held particle in the base through the tool with the arm's
+//! error it keeps, with a draw of the target made through the camera the particle
 //! was drawn with when they share it (`store::jointly_with_camera`). The
 //! state of a draw is both poses' left perturbations (12), the measurement
 //! the offsets (2 or 4); each draw is moved by the ensemble's gain towards
@@ -30,7 +31,12 @@ use crate::exec::{Context, ExecError, Stop, store::jointly_with_camera};
 use nalgebra::{DMatrix, DVector, Isometry3, Point3, Vector3};
 use rand::RngExt;
 use rand_distr::StandardNormal;
-use std::f64::consts::SQRT_2;
+
+/// σ per axis (m) of the held feature's offset from the target's axis,
+/// home, for a radial clearance `c`: uniform over the disc of radius `c`.
+pub(super) fn offset_sigma(clearance: f64) -> f64 {
+    clearance / 2.0
+}
 
 /// One pair's feature ends: held (its part's frame) and target (the
 /// target's frame).
@@ -218,7 +224,7 @@ pub(super) fn ensemble_update<R: rand::Rng + ?Sized>(
     }
     let sigmas: Vec<f64> = pairs
         .iter()
-        .flat_map(|p| [p.clearance / SQRT_2, p.clearance / SQRT_2])
+        .flat_map(|p| [offset_sigma(p.clearance), offset_sigma(p.clearance)])
         .collect();
     let r = DMatrix::from_diagonal(&DVector::from_iterator(m, sigmas.iter().map(|s| s * s)));
     let inverse = (c_gg + r)

@@ -300,15 +300,15 @@ pub(super) fn insert(
             }),
         }),
     );
-    // In, the relative position is known to the clearance: on the circle
-    // of radius c at worst, σ = c/√2 per axis (see `fuse`).
-    out.record.relative_sigma_after_m = Some(s.clearance / std::f64::consts::SQRT_2);
+    // In, the relative position is known to the clearance: within the
+    // disc of radius c, σ = c/2 per axis (see `fuse`).
+    out.record.relative_sigma_after_m = Some(fuse::offset_sigma(s.clearance));
     out.log.approximations.push(format!(
         "{} on {}: the feature{} on the target's axis to the clearance (σ {:.2} mm) fused into both parts (ensemble Kalman over their {} draws); the depth and tilts wait for the release's seat",
         s.moving.name,
         s.target.name,
         if pairs.len() > 1 { "s" } else { "" },
-        s.clearance / std::f64::consts::SQRT_2 * 1e3,
+        fuse::offset_sigma(s.clearance) * 1e3,
         if fused.joint { "joint" } else { "independent" }
     ));
     Ok(StepOutcome::Ok)
