@@ -7,10 +7,9 @@
 //! faces' bounding boxes are kept in a BVH (parry's), so the face a point
 //! lies over is found among the few faces, not the many triangles.
 
-use super::mesh::Mesh;
+use super::mesh::{Mesh, to_p};
 use nalgebra::{Point2, Vector3};
 use parry3d_f64::bounding_volume::Aabb;
-use parry3d_f64::math::Vector as PVector;
 use parry3d_f64::partitioning::{Bvh, BvhBuildStrategy};
 use parry3d_f64::query::PointQuery;
 use std::collections::HashMap;
@@ -393,9 +392,8 @@ impl PlanarFaces {
         // Else the nearest crease, unless a face's inside is nearer still.
         let crease = self.crease_bvh.find_best(f64::MAX, aabb, |leaf, _| {
             let [a, b] = self.creases.get(leaf as usize)?.ends;
-            let e = b - a;
-            let t = ((p - a).dot(&e) / e.norm_squared().max(1e-300)).clamp(0.0, 1.0);
-            Some(((p - (a + e * t)).norm(), t))
+            let t = segment_parameter(p, &a, &b);
+            Some(((p - (a + (b - a) * t)).norm(), t))
         });
         let bound = crease.map_or(f64::MAX, |(_, (d, _))| d);
         let over = self.bvh.find_best(bound, aabb, |leaf, best| {
@@ -555,15 +553,15 @@ pub struct Landing {
     pub towards: Vector3<f64>,
 }
 
-fn to_p(v: &Vector3<f64>) -> PVector {
-    PVector::new(v.x, v.y, v.z)
-}
-
 /// The point of segment `ab` nearest `p`.
 fn nearest_on_segment(p: &Vector3<f64>, a: &Vector3<f64>, b: &Vector3<f64>) -> Vector3<f64> {
+    a + (b - a) * segment_parameter(p, a, b)
+}
+
+/// Where along segment `ab` (0 at `a`, 1 at `b`) its point nearest `p` is.
+fn segment_parameter(p: &Vector3<f64>, a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
     let e = b - a;
-    let t = ((p - a).dot(&e) / e.norm_squared().max(1e-300)).clamp(0.0, 1.0);
-    a + e * t
+    ((p - a).dot(&e) / e.norm_squared().max(1e-300)).clamp(0.0, 1.0)
 }
 
 /// The point of triangle `abc` nearest `p` (Ericson, *Real-Time Collision

@@ -320,7 +320,8 @@ pub fn convex_hull(mut points: Vec<Point2<f64>>) -> Vec<Point2<f64>> {
     hull
 }
 
-fn to_p(v: &Vector3<f64>) -> PVector {
+/// A nalgebra vector as parry's.
+pub(super) fn to_p(v: &Vector3<f64>) -> PVector {
     PVector::new(v.x, v.y, v.z)
 }
 
