@@ -7,13 +7,15 @@
 //! The test asserts the joint region and predicted time at least 1.5×
 //! smaller; the success rate and the offset's NEES are printed. In the
 //! long run (100 seeds, each pin 1 mm shorter than its hole is deep):
-//! region 1.39 against 3.18 mm² (2.29×), predicted time 0.20 against
-//! 1.37 s (6.69×), offset NEES 1.77 for 2, 99 of 100 succeed (the target is
-//! all of them). The failure, seed 73, is a 13 s search over the middle
-//! part, free on the base's pin, that drags it within that clearance and
-//! turns it by 45 mrad: its pin leaves the searched region
-//! (`exec/insert/drag.rs` models the drag for the beliefs afterwards, not
-//! for the search).
+//! region 1.36 against 3.16 mm² (2.33×), predicted time 0.20 against
+//! 1.36 s (6.90×), offset NEES 1.76 for 2, 99 of 100 succeed (the target is
+//! all of them). The failure, seed 73, is a 14 s search over the middle
+//! part, free on the base's pin: the press's friction drags its top
+//! sideways and tips it within that pin's clearance by 77 mrad (4.4°;
+//! the clearance leaves 2c over the 14 mm engaged, 71 mrad) and turns it
+//! by 40 mrad, so its pin leaves the searched region. A press of 4 N instead of
+//! 10 N tips it as far (`exec/insert/drag.rs` models the drag for the
+//! beliefs afterwards, not for the search).
 //!
 //! Seeds: 4 in the debug default suite, 20 in release;
 //! `SIGMATASK_STACK_SEEDS=100 cargo test --release --test stack --
