@@ -284,7 +284,7 @@ mod tests {
             let m = v.iter().sum::<f64>() / v.len() as f64;
             v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (v.len() - 1) as f64
         };
-        let r = c * c / 2.0;
+        let r = offset_sigma(c).powi(2);
         for (axis, (ph, pt)) in [
             (0, (0.02e-3f64.powi(2), 1.5e-3f64.powi(2))),
             (1, (1.2e-3f64.powi(2), 1.3e-3f64.powi(2))),
