@@ -4,7 +4,8 @@
 //! three times over), σ_p 10 µm, from a 5 mm / 5° prior, the Scaling
 //! Series and its polish into 2 000 posterior particles. Run
 //! `cargo bench --bench touch` (target ≤ 200 ms on one core:
-//! `RAYON_NUM_THREADS=1`).
+//! `RAYON_NUM_THREADS=1`). Measured on the 2-core CI machine (medians):
+//! the box 129 ms, the mesh 250 ms (over the target).
 
 use divan::{Bencher, black_box};
 use nalgebra::{Isometry3, Matrix6, Point3, Translation3, Unit, UnitQuaternion, Vector3, Vector6};

@@ -304,13 +304,27 @@ impl ProximityModel {
     /// surface's nearest point.
     fn nearest_face2(&self, c: &Vector3<f64>, n: &Vector3<f64>) -> (usize, f64, [f64; 4]) {
         match &self.shape {
-            TouchShape::Box(_) => (0..6)
-                .map(|f| {
+            TouchShape::Box(h) => {
+                // The first face of least D², skipping a face whose plane
+                // alone puts the tip farther than the best so far: its gap
+                // is at least |c·n − h| − r (over the face or past its
+                // edge), so its D² cannot win or tie.
+                let (d2, r) = self.face_distance2(0, c, n);
+                let mut best = (0, d2, r);
+                for f in 1..6 {
+                    let (axis, sign) = face_axis(f);
+                    let plane = ((sign * c[axis] - h[axis]).abs() - self.tip_radius).max(0.0)
+                        / self.sigma_position;
+                    if plane * plane > best.1 {
+                        continue;
+                    }
                     let (d2, r) = self.face_distance2(f, c, n);
-                    (f, d2, r)
-                })
-                .min_by(|a, b| a.1.total_cmp(&b.1))
-                .unwrap_or((0, f64::INFINITY, [0.0; 4])),
+                    if d2 < best.1 {
+                        best = (f, d2, r);
+                    }
+                }
+                best
+            }
             TouchShape::Mesh(mesh) => Self::mesh_distance2(mesh, self, c, n),
         }
     }

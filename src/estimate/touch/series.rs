@@ -556,14 +556,26 @@ pub(super) fn cover<R: Rng + ?Sized>(
     rng: &mut R,
 ) -> Vec<Vector6<f64>> {
     let r2 = radius * radius;
+    // Only an earlier centre within 2·radius of this one can hold a draw
+    // of its ball: those are found once per centre, not once per draw.
+    let near: Vec<Vec<usize>> = (0..centres.len())
+        .map(|i| {
+            (0..i)
+                .filter(|&j| (centres[i] - centres[j]).norm_squared() < 4.0 * r2)
+                .collect()
+        })
+        .collect();
     let mut out = Vec::with_capacity(centres.len() * per);
-    for (i, centre) in centres.iter().enumerate() {
+    for (centre, earlier) in centres.iter().zip(&near) {
         for _ in 0..per {
             let z = centre + in_ball(radius, rng);
             if z.norm() > region {
                 continue;
             }
-            if centres[..i].iter().any(|c| (z - c).norm_squared() < r2) {
+            if earlier
+                .iter()
+                .any(|&j| (z - centres[j]).norm_squared() < r2)
+            {
                 continue;
             }
             out.push(z);
