@@ -265,9 +265,14 @@ fn resting(
 /// σ of the tilt a squeeze gives a part in the closing plane (about the
 /// gripper's y, along the jaws), rad: the planar squeeze model has no
 /// tilt, and a part pushed across the table by a pad tips a little before
-/// both pads hold it. Measured in the sim as the in-hand error about that
-/// axis once the table fixes the tilt before the grasp: 1.0 mrad RMS over
-/// 60 seeds of `tasks/single_pin.task`.
+/// both pads hold it. Zero-mean, the same for every part: what the sim
+/// shows is neither. Over 80 seeds of `tasks/single_pin.task` the box's
+/// in-hand error about that axis is −0.68 mrad on average with 0.34 mrad
+/// about it (0.76 RMS, clustered by which pad pushes and which way the
+/// box is turned); over 60 seeds of `tasks/hexagon.task` the prism's is
+/// +0.8 mrad when one pad pushes and −2.0 mrad when the other does (1.51
+/// RMS, each within 0.15), and it carries the prism's centre across the
+/// jaws by some 15 mm × the tilt. 1 mrad is between the two (issue #19).
 const SQUEEZE_TILT_SIGMA_RAD: f64 = 1.0e-3;
 
 /// The squeeze's tilt added to each held particle.
