@@ -800,8 +800,57 @@ pub struct GraspPosterior {
     pub ancestors: Vec<usize>,
     /// Posterior mass of each outcome: aligned, jammed, missed.
     pub outcome_mass: [f64; 3],
+    /// How each particle's squeeze ended.
+    pub kinds: Vec<SqueezeKind>,
     /// `log p(width | prior)`.
     pub log_evidence: f64,
+}
+
+impl GraspPosterior {
+    /// The posterior given that the squeeze did not end `kind`: those
+    /// particles dropped (with their ancestors), the rest reweighted.
+    /// `outcome_mass`, `ess` and `log_evidence` stay those of the whole
+    /// filter. `None` when every particle ended so.
+    ///
+    /// ```
+    /// use nalgebra::{Isometry3, Matrix3, Vector3};
+    /// use rand::SeedableRng;
+    /// use sigmatask::belief::PoseGaussian;
+    /// use sigmatask::estimate::grasp::{update, GraspUpdate, SqueezeKind, SqueezeModel};
+    /// // 45° ± 10° of yaw: some squeezes turn the box square, some jam it.
+    /// let prior = PoseGaussian::new(
+    ///     Isometry3::rotation(Vector3::z() * 45f64.to_radians()),
+    ///     Matrix3::from_diagonal(&Vector3::new(1e-6, 1e-6, 0.03)), Matrix3::identity() * 1e-8).unwrap();
+    /// let particles = prior.sample(2000, &mut rand::rngs::StdRng::seed_from_u64(1));
+    /// let model = SqueezeModel::new(0.02, 0.05, 0.02, 0.8);
+    /// let GraspUpdate::Updated(post) = update(&particles, &model, 0.02, 5e-3, 7) else { panic!() };
+    /// assert!(post.outcome_mass[0] > 0.0 && post.outcome_mass[1] > 0.0);
+    /// let all = post.particles.len();
+    /// let square = post.without(SqueezeKind::Jammed).unwrap();
+    /// assert!(square.kinds.iter().all(|k| *k != SqueezeKind::Jammed));
+    /// assert_eq!(square.ancestors.len(), square.particles.len());
+    /// assert!(square.particles.len() < all);
+    /// ```
+    pub fn without(self, kind: SqueezeKind) -> Option<GraspPosterior> {
+        let keep: Vec<usize> = (0..self.kinds.len())
+            .filter(|&i| self.kinds[i] != kind)
+            .collect();
+        if keep.is_empty() {
+            return None;
+        }
+        let poses = keep.iter().map(|&i| self.particles.poses()[i]).collect();
+        let log_w = keep
+            .iter()
+            .map(|&i| self.particles.weights().log_values()[i])
+            .collect();
+        let particles = Particles::from_log_weights(poses, log_w).ok()?;
+        Some(GraspPosterior {
+            particles,
+            ancestors: keep.iter().map(|&i| self.ancestors[i]).collect(),
+            kinds: keep.iter().map(|&i| self.kinds[i]).collect(),
+            ..self
+        })
+    }
 }
 
 /// Particles per independently seeded chunk: the result does not depend on
@@ -888,6 +937,7 @@ pub fn update(
         outcome_mass[k] += w;
     }
     let ess = weights.effective_sample_size();
+    let kinds_before: Vec<SqueezeKind> = predicted.iter().map(|(_, end)| end.kind).collect();
     let moved_poses: Vec<Isometry3<f64>> = predicted.into_iter().map(|(p, _)| p).collect();
     let n = moved_poses.len();
     let resampled = ess < n as f64 / 2.0;
@@ -901,12 +951,14 @@ pub fn update(
             .unwrap_or_else(|_| Particles::uniform(Vec::new()));
         (particles, (0..n).collect())
     };
+    let kinds = ancestors.iter().map(|&i| kinds_before[i]).collect();
     GraspUpdate::Updated(GraspPosterior {
         particles,
         ess,
         resampled,
         ancestors,
         outcome_mass,
+        kinds,
         log_evidence,
     })
 }

@@ -16,7 +16,7 @@ use crate::estimate::camera::{
     BoxSurface, CameraModel, Surface, register_resting, register_to, register_without_prior,
     uncertainty_to,
 };
-use crate::estimate::grasp::{self as grasp_filter, GraspUpdate, SqueezeModel};
+use crate::estimate::grasp::{self as grasp_filter, GraspUpdate, SqueezeKind, SqueezeModel};
 use crate::estimate::handeye::{self, HandEyeNoise};
 use crate::estimate::surface::{Face, Plane, Rest};
 use crate::record::{
@@ -682,6 +682,13 @@ pub(super) fn grasp(
     )
 }
 
+/// Below this posterior mass a grasp's jammed mode is dropped: the
+/// squeeze's edge noise leaves a few particles jammed degrees away from
+/// the squared grasp the width confirms (0.02–0.2 % in
+/// `tasks/double_pin_rotation.task`), and moment-matched they made the
+/// held part's yaw σ 1.5–3 times its error.
+const RARE_JAM_MASS: f64 = 0.01;
+
 /// What the jaws close on of a mesh part standing upright: the convex
 /// hull of its section at the pads' height.
 pub(super) struct Footprint {
@@ -891,12 +898,24 @@ pub(super) fn squeeze(
         }
         GraspUpdate::Updated(posterior) => {
             let [aligned, jammed, missed] = posterior.outcome_mass;
-            if jammed > 0.01 {
+            if jammed >= RARE_JAM_MASS {
                 log.approximations.push(format!(
                     "{name}: {:.0} % of the belief is a jammed grasp (a corner on a pad)",
                     jammed * 100.0
                 ));
             }
+            let posterior = if jammed > 0.0 && jammed < RARE_JAM_MASS {
+                log.approximations.push(format!(
+                    "{name}: the {:.2} % of the belief that is a jammed grasp is dropped (a mode that rare, degrees away, would only widen the Gaussian later steps plan with)",
+                    jammed * 100.0
+                ));
+                // Some particle is not jammed: the jammed mass is below 1.
+                posterior.without(SqueezeKind::Jammed).ok_or_else(|| {
+                    ExecError::Internal(format!("{name}: every particle of the grasp jammed"))
+                })?
+            } else {
+                posterior
+            };
             if let Ok(report) = posterior.particles.fit(&fit) {
                 super::store::note_fit(&name, &report, log);
             }
