@@ -250,6 +250,12 @@ pub enum ReadingRecord {
         /// Where it stopped (m).
         to: [f64; 3],
     },
+    /// The tip was against the part before it moved (its centre at the
+    /// start, m): the surface within its radius, no more.
+    AtStart {
+        /// The tip's centre (m).
+        centre: [f64; 3],
+    },
 }
 
 /// One touch of a `touch localize`.

@@ -306,14 +306,12 @@ fn six_planned_touches_localize_a_mesh_honestly() {
         inside * 100.0
     );
     assert!(within >= 0.95, "{within}");
-    // The median NEES (χ²₆'s is 5.35), not the mean: one run in 60 (seed
-    // 2003: a touch grazing an edge between two flats read once a contact
-    // and once a miss) ends confidently wrong, 2.2° off, and its NEES of
-    // some 3·10⁴ would own the mean.
-    let mut sorted: Vec<f64> = runs.iter().map(|r| r.nees).collect();
-    sorted.sort_by(f64::total_cmp);
-    let median = sorted[sorted.len() / 2];
-    assert!((4.0..=7.0).contains(&median), "median NEES {median}");
+    // The mean of 60 χ²₆ is 6 ± 0.45: within 2σ. Seed 2003 once owned it
+    // (a NEES of some 3·10⁴, 2.2° off): a touch planned from a belief a
+    // miss had misled started with the tip already against the part, and
+    // its contact at the start was read as the surface one radius away.
+    // It is now a one-sided reading (`TouchReading::AtStart`).
+    assert!((5.1..=6.9).contains(&nees), "mean NEES {nees}");
     assert!((0.88..=1.0).contains(&inside), "{inside}");
 }
 
@@ -365,6 +363,16 @@ fn the_mesh_model_of_a_box_is_the_box_model() {
             meshed.miss_depth(&pose, &from, &to),
         );
         assert!((a - b).abs() < 1e-6, "miss depth {a} against {b}");
+        // A touch against the part at its start, pressed in 1 mm or
+        // standing 1 mm short.
+        for off in [-1e-3, 1e-3] {
+            let c = Point3::from(p + n * off);
+            let (a, b) = (
+                boxed.beyond_reach(&pose, &c),
+                meshed.beyond_reach(&pose, &c),
+            );
+            assert!((a - b).abs() < 1e-9, "beyond reach {a} against {b}");
+        }
     }
 }
 

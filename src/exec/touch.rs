@@ -210,6 +210,7 @@ fn touch_all(
             },
         };
         session.record(plan, reading);
+        let reading = session.readings().last().copied().unwrap_or(reading);
         let xyz = |p: &Point3<f64>| [p.x, p.y, p.z];
         out.record.touches.push(TouchOne {
             face: session.setting().model.shape.face_name(plan.face),
@@ -225,6 +226,9 @@ fn touch_all(
                 TouchReading::Miss { from, to } => ReadingRecord::Miss {
                     from: xyz(&from),
                     to: xyz(&to),
+                },
+                TouchReading::AtStart { centre } => ReadingRecord::AtStart {
+                    centre: xyz(&centre),
                 },
             },
             innovation_sigmas: session.innovations().last().copied().flatten(),

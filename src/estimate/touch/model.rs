@@ -219,6 +219,55 @@ pub enum TouchReading {
         /// Where it stopped.
         to: Point3<f64>,
     },
+    /// The tip was against the part before it moved: the force rose at the
+    /// start of its travel (its centre there, base frame). All that says is
+    /// that the surface is within the tip's radius of `centre`, pressed in
+    /// by an unknown depth: a one-sided reading, as a miss is the other way
+    /// ([`TouchReading::judged`]).
+    AtStart {
+        /// The tip's centre where it started.
+        centre: Point3<f64>,
+    },
+}
+
+/// A contact this near its start (a share of the tip's radius) is read as
+/// [`TouchReading::AtStart`].
+pub const AT_START_SHARE: f64 = 0.01;
+
+impl TouchReading {
+    /// `reading` of a touch that started at `start`, with a tip of radius
+    /// `tip_radius`: a contact with the
+    /// tip's centre less than [`AT_START_SHARE`] of the radius from `start`
+    /// is [`TouchReading::AtStart`] (the tip was already against the part,
+    /// so its centre is not where the surface is one radius away); any
+    /// other reading as it is (a contact behind the start, which no
+    /// guarded move can read, stays a contact for the estimate to
+    /// outvote).
+    ///
+    /// ```
+    /// use nalgebra::{Point3, Unit, Vector3};
+    /// use sigmatask::estimate::touch::TouchReading;
+    /// let start = Point3::new(0.0, 0.0, 0.05);
+    /// let down = Vector3::new(0.0, 0.0, -1.0);
+    /// let normal = Unit::new_normalize(Vector3::z());
+    /// let at = TouchReading::Contact { centre: start + down * 1e-6, normal };
+    /// assert!(matches!(at.judged(&start, 0.003), TouchReading::AtStart { .. }));
+    /// let on = TouchReading::Contact { centre: start + down * 0.004, normal };
+    /// assert_eq!(on.judged(&start, 0.003), on);
+    /// // Behind the start: no guarded move reads that, and it stays a contact.
+    /// let behind = TouchReading::Contact { centre: start - down * 0.01, normal };
+    /// assert_eq!(behind.judged(&start, 0.003), behind);
+    /// ```
+    pub fn judged(self, start: &Point3<f64>, tip_radius: f64) -> TouchReading {
+        match self {
+            TouchReading::Contact { centre, .. }
+                if (centre - start).norm() < AT_START_SHARE * tip_radius =>
+            {
+                TouchReading::AtStart { centre }
+            }
+            reading => reading,
+        }
+    }
 }
 
 impl ProximityModel {
@@ -446,7 +495,38 @@ impl ProximityModel {
                 let g = self.miss_depth(pose, from, to) / self.sigma_position;
                 g * g
             }
+            TouchReading::AtStart { centre } => {
+                let g = self.beyond_reach(pose, centre) / self.sigma_position;
+                g * g
+            }
         }
+    }
+
+    /// How far (m) beyond the tip's radius the surface is from a tip
+    /// centred at `centre` (base frame) if the part is at `pose`; zero when
+    /// the tip touches or is pressed in.
+    ///
+    /// ```
+    /// use nalgebra::{Isometry3, Point3, Vector3};
+    /// use sigmatask::estimate::touch::{ProximityModel, TouchShape};
+    /// let model = ProximityModel { shape: TouchShape::Box(Vector3::new(0.01, 0.02, 0.03)), tip_radius: 0.002,
+    ///     sigma_position: 1e-4, sigma_normal: 0.1, outlier_distance: 4.0 };
+    /// let at = |z: f64| model.beyond_reach(&Isometry3::identity(), &Point3::new(0.0, 0.0, z));
+    /// assert!((at(0.033) - 0.001).abs() < 1e-12);   // 1 mm short of the top
+    /// assert_eq!(at(0.031), 0.0);                    // pressed in 1 mm
+    /// assert_eq!(at(0.0), 0.0);                      // inside
+    /// ```
+    pub fn beyond_reach(&self, pose: &Isometry3<f64>, centre: &Point3<f64>) -> f64 {
+        let c = (pose.inverse() * centre).coords;
+        let distance = match &self.shape {
+            TouchShape::Box(h) => {
+                let q = c.abs() - h;
+                let outside = q.sup(&Vector3::zeros()).norm();
+                outside + q.max().min(0.0)
+            }
+            TouchShape::Mesh(mesh) => mesh.signed_distance(&c).0,
+        };
+        (distance - self.tip_radius).max(0.0)
     }
 
     /// The log-likelihood of the readings at `pose`, annealed to `tau`
@@ -484,7 +564,7 @@ impl ProximityModel {
     }
 
     /// The stacked residuals of the readings at `pose` (four per contact at
-    /// its best face, one per miss), each scaled by the square root of the
+    /// its best face, one per miss or touch at its start), each scaled by the square root of the
     /// reading's inlier weight.
     pub(super) fn residuals(
         &self,
@@ -509,6 +589,9 @@ impl ProximityModel {
                 }
                 TouchReading::Miss { from, to } => {
                     out.push(s * self.miss_depth(pose, from, to) / self.sigma_position);
+                }
+                TouchReading::AtStart { centre } => {
+                    out.push(s * self.beyond_reach(pose, centre) / self.sigma_position);
                 }
             }
         }

@@ -281,6 +281,7 @@ fn validate(readings: &[TouchReading], model: &ProximityModel) -> Result<(), Tou
                 .iter()
                 .chain(to.coords.iter())
                 .all(|v| v.is_finite()),
+            TouchReading::AtStart { centre } => centre.coords.iter().all(|v| v.is_finite()),
         };
         if !finite {
             return Err(TouchError::NotFinite(i));
@@ -533,7 +534,7 @@ fn reading_fits(
                     outlier: d2.sqrt() > cap,
                 }
             }
-            TouchReading::Miss { .. } => {
+            TouchReading::Miss { .. } | TouchReading::AtStart { .. } => {
                 let d = model.reading_distance2(estimate, reading).sqrt();
                 ReadingFit {
                     face: None,

@@ -68,13 +68,19 @@ impl TouchSession {
         plan_judged(&self.belief, &self.judge, &self.setting, &self.plans)
     }
 
-    /// Records what a planned touch read.
+    /// Records what a planned touch read (a contact at the start of its
+    /// travel as [`TouchReading::AtStart`]: [`TouchReading::judged`]).
     pub fn record(&mut self, plan: TouchPlan, reading: TouchReading) {
+        let reading = reading.judged(&plan.start, self.setting.model.tip_radius);
         let innovation = innovation(&self.belief, &self.setting.model, &plan, &reading);
         let repeated = self.plans.last() == Some(&plan);
         let gated = innovation.is_some_and(|i| i.abs() > self.gate);
-        // A miss the belief did not expect is checked the same way.
-        let missed = matches!(reading, TouchReading::Miss { .. });
+        // A miss the belief did not expect is checked the same way, and so
+        // is a touch that was against the part before it moved.
+        let missed = matches!(
+            reading,
+            TouchReading::Miss { .. } | TouchReading::AtStart { .. }
+        );
         if (gated || missed) && self.extra > 0 && !repeated {
             self.extra -= 1;
             self.wanted += 1;
