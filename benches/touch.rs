@@ -4,8 +4,9 @@
 //! three times over), σ_p 10 µm, from a 5 mm / 5° prior, the Scaling
 //! Series and its polish into 2 000 posterior particles. Run
 //! `cargo bench --bench touch` (target ≤ 200 ms on one core:
-//! `RAYON_NUM_THREADS=1`). Measured on the 2-core CI machine (medians):
-//! the box 129 ms, the mesh 250 ms (over the target).
+//! `RAYON_NUM_THREADS=1`). Measured on the 2-core CI machine (medians of
+//! 100): the box 102–119 ms, the mesh 197–229 ms, the same binary an hour
+//! apart: the mesh is at the target, not under it beyond doubt.
 
 use divan::{Bencher, black_box};
 use nalgebra::{Isometry3, Matrix6, Point3, Translation3, Unit, UnitQuaternion, Vector3, Vector6};
