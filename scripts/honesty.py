@@ -2,20 +2,28 @@
 """Honesty of a task's beliefs over seeded runs, against the sim's truth.
 
     python3 scripts/honesty.py tasks/single_pin.task 200 [--cell CELL.toml] [--bin PATH]
+                               [--axes] [--keep DIR | --from DIR]
 
 Runs `sigmatask run TASK --seed S --json` for seeds 0..N-1 (two at a time)
-and prints, per step and part, the mean NEES of the truth under the belief
+(`--keep DIR` leaves the traces in DIR; `--from DIR` reads the traces a
+run with `--keep` left there instead of running) and prints, per step and part, the mean NEES of the truth under the belief
 with its degrees of freedom and the share inside the 95 % region; for each
 insertion the offset belief's NEES (2 dof), the second pin's misalignment
 across the line of the pins (1 dof, the turn ψ as an offset), the search
 time, the predicted time and the lower bound; for each relative belief an
-expectation asks about (`expect A relative to B`), its NEES (6 dof). Standard library only; the
-binary defaults to target/release/sigmatask (`cargo build --release`).
+expectation asks about (`expect A relative to B`), its NEES (6 dof). With
+`--axes`, also per step and part the mean (error / σ)² along each of the
+part's own axes (x y z rx ry rz: the error and the covariance's diagonal
+in the mean's frame, as the trace's `cov_*_part_frame`), which says which
+axis a NEES off its degrees of freedom comes from. Standard library only;
+the binary defaults to target/release/sigmatask (`cargo build --release`).
 """
 
 import argparse
 import concurrent.futures
+import glob
 import json
+import math
 import os
 import subprocess
 import sys
@@ -38,21 +46,93 @@ def run(binary, task, seed, cell, folder):
         return None
 
 
+def rotation(q):
+    """The rotation matrix of a unit quaternion (w, x, y, z), as rows."""
+    w, x, y, z = q
+    return [
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ]
+
+
+def transposed_times(a, b):
+    """aᵀ b for 3 × 3 matrices as rows."""
+    return [[sum(a[k][i] * b[k][j] for k in range(3)) for j in range(3)] for i in range(3)]
+
+
+def rotation_log(r):
+    """The rotation vector of a rotation matrix (its axis times its angle)."""
+    c = max(-1.0, min(1.0, (r[0][0] + r[1][1] + r[2][2] - 1) / 2))
+    angle = math.acos(c)
+    v = [r[2][1] - r[1][2], r[0][2] - r[2][0], r[1][0] - r[0][1]]
+    if angle < 1e-9:
+        return [e / 2 for e in v]
+    if math.pi - angle < 1e-6:
+        # Near a half turn the skew part vanishes: the axis from the diagonal.
+        axis = [math.sqrt(max(0.0, (r[i][i] + 1) / 2)) for i in range(3)]
+        k = max(range(3), key=lambda i: axis[i])
+        for i in range(3):
+            if i != k and r[k][i] + r[i][k] < 0:
+                axis[i] = -axis[i]
+        # The skew part, 2 sin(angle) × the axis, still gives its sign.
+        if sum(a * e for a, e in zip(axis, v)) < 0:
+            axis = [-a for a in axis]
+        return [angle * e for e in axis]
+    return [e * angle / (2 * math.sin(angle)) for e in v]
+
+
+def axis_z2(record):
+    """(error / σ)² along the part's x y z rx ry rz for one part record of
+    a trace (the truth against the mean, in the mean's frame, over the
+    diagonal of `cov_trans_part_frame` and `cov_rot_part_frame`); `None`
+    without a truth. An axis the belief holds exact (σ = 0) reads 0."""
+    truth, mean = record.get("truth"), record.get("mean")
+    if not truth or not mean:
+        return None
+    r_mean = rotation(mean["quat_wxyz"])
+    r_truth = rotation(truth["quat_wxyz"])
+    d = [t - m for t, m in zip(truth["xyz_m"], mean["xyz_m"])]
+    trans = [sum(r_mean[k][i] * d[k] for k in range(3)) for i in range(3)]
+    rot = rotation_log(transposed_times(r_mean, r_truth))
+    variances = [record["cov_trans_part_frame"][i][i] for i in range(3)] + [
+        record["cov_rot_part_frame"][i][i] for i in range(3)
+    ]
+    return [(e * e / v if v > 0 else 0.0) for e, v in zip(trans + rot, variances)]
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("task")
     parser.add_argument("runs", type=int)
     parser.add_argument("--cell")
     parser.add_argument("--bin", default="target/release/sigmatask")
+    parser.add_argument("--axes", action="store_true", help="per-axis (error / σ)² in the part's frame")
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument("--keep", metavar="DIR", help="leave the traces in DIR")
+    where.add_argument("--from", dest="source", metavar="DIR", help="read DIR's traces instead of running")
     args = parser.parse_args()
-    with tempfile.TemporaryDirectory() as folder:
-        with concurrent.futures.ThreadPoolExecutor(2) as pool:
-            traces = list(
-                pool.map(
-                    lambda s: run(args.bin, args.task, s, args.cell, folder),
-                    range(args.runs),
+    if args.source:
+        traces = []
+        for path in sorted(glob.glob(os.path.join(args.source, "*.json"))):
+            try:
+                with open(path, encoding="utf-8") as f:
+                    traces.append(json.load(f))
+            except (OSError, ValueError):
+                print(f"skipped {path}: not a trace", file=sys.stderr)
+        traces = traces[: args.runs]
+    else:
+        if args.keep:
+            os.makedirs(args.keep, exist_ok=True)
+        with tempfile.TemporaryDirectory() as scratch:
+            folder = args.keep or scratch
+            with concurrent.futures.ThreadPoolExecutor(2) as pool:
+                traces = list(
+                    pool.map(
+                        lambda s: run(args.bin, args.task, s, args.cell, folder),
+                        range(args.runs),
+                    )
                 )
-            )
     traces = [t for t in traces if t]
     if not traces:
         sys.exit("no trace was written: is the binary built?")
@@ -62,12 +142,16 @@ def main():
     print(f"{args.task}: {len(traces)} runs, outcomes {outcomes}")
     nees = {}
     figures = {}
+    axes = {}
     for t in traces:
         for step in t["steps"]:
             key = f"{step['index']:2} {step.get('label') or step['verb']}"
             for part, record in step["parts"].items():
                 if record.get("nees") is not None:
                     nees.setdefault((key, part, record["nees_dof"]), []).append(record["nees"])
+                z2 = axis_z2(record) if args.axes else None
+                if z2 is not None:
+                    axes.setdefault((key, part), []).append(z2)
             for record in step.get("relative", []):
                 if record.get("nees") is not None:
                     name = f"{record['part']} in {record['relative_to']}"
@@ -92,6 +176,12 @@ def main():
         print(f"{key:28} {part:18} n={len(values):4}  NEES {mean:6.2f} / {dof}  inside 95 %: {inside * 100:5.1f} %")
     for (key, name), values in sorted(figures.items()):
         print(f"{key:28} {name:28} mean {sum(values) / len(values):.3f} over {len(values)}")
+    if axes:
+        print("mean (error / σ)² along the part's axes (1 each when honest):")
+    for (key, part), rows in sorted(axes.items()):
+        means = [sum(r[i] for r in rows) / len(rows) for i in range(6)]
+        cells = "  ".join(f"{a} {m:5.2f}" for a, m in zip(("x", "y", "z", "rx", "ry", "rz"), means))
+        print(f"{key:28} {part:18} n={len(rows):4}  {cells}")
 
 
 if __name__ == "__main__":
