@@ -121,3 +121,33 @@ fn placed_on_the_table_the_peg_takes_its_height_and_tilts_from_it_honestly() {
         "NEES {mean:.2} over {n} seeds"
     );
 }
+
+/// `tests/data/exec/place_mesh.task`: the hexagonal prism, set down and
+/// placed on a plate, is judged in the plate's frame by the turn of it its
+/// belief is about (the prism looks the same turned by 60°), as its own
+/// record is. Judged by the sim's labelling of its frame, its NEES in the
+/// plate was 3.3 million over 40 seeds; it is 1.0–7.1 by step.
+#[test]
+fn a_prism_in_the_plates_frame_is_judged_by_the_turn_its_belief_is_about() {
+    let n = if cfg!(debug_assertions) { 1 } else { 8 };
+    let traces = runs::traces("tests/data/exec/place_mesh.task", None, n);
+    let mut judged = 0;
+    for trace in &traces {
+        for step in &trace.steps {
+            for relative in &step.relative {
+                let nees = relative.nees.expect("the sim knows the truth");
+                // χ²₆ exceeds 40 once in 10⁶ draws.
+                assert!(
+                    nees < 40.0,
+                    "seed {}, step {}: {} in {}'s frame has NEES {nees:.1}",
+                    trace.seed,
+                    step.index,
+                    relative.part,
+                    relative.relative_to
+                );
+                judged += 1;
+            }
+        }
+    }
+    assert!(judged >= 4 * traces.len(), "{judged} relative records");
+}

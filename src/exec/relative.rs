@@ -87,9 +87,23 @@ pub(super) fn records(
         let Ok(gaussian) = Particles::uniform(relative).fit_gaussian() else {
             continue;
         };
+        let symmetries = |name: &str| {
+            ctx.geometry
+                .iter()
+                .position(|g| g.name == name)
+                .map_or(&[][..], |i| &ctx.symmetries[i][..])
+        };
         let truth = ctx
             .truth()
-            .and_then(|t| Some(t.part_in_base(reference)?.inverse() * t.part_in_base(part)?));
+            .and_then(|t| Some((t.part_in_base(reference)?, t.part_in_base(part)?)))
+            .map(|(base_from_b, base_from_a)| {
+                nearest_relative_truth(
+                    &base_from_b,
+                    &base_from_a,
+                    (symmetries(part), symmetries(reference)),
+                    |e| gaussian.nees(e).0,
+                )
+            });
         let nees = truth.map(|t| gaussian.nees(&t));
         let s = gaussian.sigmas();
         out.push(RelativeRecord {
@@ -112,6 +126,38 @@ pub(super) fn records(
         });
     }
     Ok(out)
+}
+
+/// `A`'s true pose in `B`'s frame, of the poses the two parts' symmetries
+/// make of it the one `score` (the relative belief's NEES) finds lowest:
+/// a part that looks the same turned (a hexagonal prism by 60°) is judged
+/// by the turn of it the belief is about, as its own record is
+/// ([`nearest_equivalent`](crate::geometry::symmetry::nearest_equivalent)).
+/// `symmetries` are `A`'s and `B`'s, each in its own frame; none is the
+/// identity alone.
+fn nearest_relative_truth(
+    base_from_b: &Isometry3<f64>,
+    base_from_a: &Isometry3<f64>,
+    symmetries: (&[Isometry3<f64>], &[Isometry3<f64>]),
+    score: impl Fn(&Isometry3<f64>) -> f64,
+) -> Isometry3<f64> {
+    let identity = [Isometry3::identity()];
+    let of_b = if symmetries.1.is_empty() {
+        &identity[..]
+    } else {
+        symmetries.1
+    };
+    let b_from_a = base_from_b.inverse() * base_from_a;
+    of_b.iter()
+        .map(|s| {
+            crate::geometry::symmetry::nearest_equivalent(
+                &(s.inverse() * b_from_a),
+                symmetries.0,
+                &score,
+            )
+        })
+        .min_by(|x, y| score(x).total_cmp(&score(y)))
+        .unwrap_or(b_from_a)
 }
 
 /// Joint draws of `a` and `b` in the base, and how they were drawn. The
@@ -287,4 +333,63 @@ fn in_base(
         _ => draws.poses,
     };
     InBase { poses, cameras }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Translation3, UnitQuaternion, Vector3};
+
+    /// Turns by `k` sixths of a turn about z: a hexagonal prism's.
+    fn sixths() -> Vec<Isometry3<f64>> {
+        (0..6)
+            .map(|k| Isometry3::rotation(Vector3::z() * (k as f64 * std::f64::consts::FRAC_PI_3)))
+            .collect()
+    }
+
+    #[test]
+    fn a_symmetric_part_is_judged_by_the_turn_of_it_the_belief_is_about() {
+        // B a plate at an arbitrary pose; A stands on it turned 2° from
+        // where the belief has it, which is 120° round from the sim's
+        // labelling of A's frame.
+        let base_from_b = Isometry3::from_parts(
+            Translation3::new(0.5, -0.1, 0.02),
+            UnitQuaternion::from_euler_angles(0.01, -0.02, 0.7),
+        );
+        let believed = Isometry3::from_parts(
+            Translation3::new(0.001, 0.002, 0.05),
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), -2.0),
+        );
+        let seen_as = believed
+            * Isometry3::rotation(Vector3::z() * 2f64.to_radians())
+            * Isometry3::rotation(Vector3::z() * (2.0 * std::f64::consts::FRAC_PI_3));
+        let base_from_a = base_from_b * seen_as;
+        let score = |e: &Isometry3<f64>| (believed.inverse() * e).rotation.angle();
+        let truth = nearest_relative_truth(&base_from_b, &base_from_a, (&sixths(), &[]), score);
+        assert!(
+            (score(&truth) - 2f64.to_radians()).abs() < 1e-9,
+            "{}",
+            score(&truth)
+        );
+        assert!((truth.translation.vector - believed.translation.vector).norm() < 1e-12);
+        // Without A's symmetries the same truth is 122° off the belief.
+        let raw = nearest_relative_truth(&base_from_b, &base_from_a, (&[], &[]), score);
+        assert!(
+            (score(&raw).to_degrees() - 122.0).abs() < 1e-6,
+            "{}",
+            score(&raw).to_degrees()
+        );
+        // B's symmetries act in B's frame: a plate turned a quarter is the
+        // same plate, and A in it is judged the same way.
+        let quarters: Vec<Isometry3<f64>> = (0..4)
+            .map(|k| Isometry3::rotation(Vector3::z() * (k as f64 * std::f64::consts::FRAC_PI_2)))
+            .collect();
+        let turned_b = base_from_b * quarters[1];
+        let via_b = nearest_relative_truth(&turned_b, &base_from_a, (&sixths(), &quarters), score);
+        assert!(
+            (score(&via_b) - 2f64.to_radians()).abs() < 1e-9,
+            "{}",
+            score(&via_b)
+        );
+    }
 }
