@@ -7,6 +7,8 @@ import sys
 import unittest
 from pathlib import Path
 
+from sigmatask_cell.protocol import quat_multiply as times
+
 SCRIPTS = Path(__file__).resolve().parents[2] / "scripts"
 sys.path.insert(0, str(SCRIPTS))
 try:
@@ -19,18 +21,6 @@ def quaternion(axis, angle):
     n = math.sqrt(sum(a * a for a in axis))
     s = math.sin(angle / 2) / n
     return [math.cos(angle / 2), axis[0] * s, axis[1] * s, axis[2] * s]
-
-
-def times(a, b):
-    """The Hamilton product of two quaternions (w, x, y, z)."""
-    w1, x1, y1, z1 = a
-    w2, x2, y2, z2 = b
-    return [
-        w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-        w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-        w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-        w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-    ]
 
 
 def diagonal(values):
