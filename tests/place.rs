@@ -116,6 +116,51 @@ fn placed_on_the_table_the_peg_takes_its_height_and_tilts_from_it_honestly() {
         "place peg on table, {n} seeds: NEES in the hand {mean:.2} / 6, {:.1} % inside the 95 % region",
         inside * 100.0
     );
+    // Located, the peg and the plate both stand on the table and take
+    // their heights and tilts from it: from one table, so the peg's height
+    // and tilts in the plate's frame are known to the table's tilt over the
+    // 0.2 m between them, not to √2 × the table's σ (150 µm, 0.4 mrad,
+    // with (error / σ)² of 0.00 for all three over 40 seeds).
+    let mut z2 = Vec::new();
+    for trace in &traces {
+        let located = trace
+            .steps
+            .iter()
+            .rev()
+            .find(|s| s.verb == "locate")
+            .expect("a locate step");
+        let relative = located
+            .relative
+            .iter()
+            .find(|r| r.part == "peg" && r.relative_to == "plate")
+            .expect("the relative belief after the locates");
+        assert!(relative.drawn.contains("table"), "{}", relative.drawn);
+        let s = &relative.sigma;
+        assert!(
+            s.z_m < 30e-6,
+            "seed {}: relative σz {:.1} µm",
+            trace.seed,
+            s.z_m * 1e6
+        );
+        let (mean, truth) = (&relative.mean, relative.truth.as_ref().expect("truth"));
+        let rotation = |q: [f64; 4]| {
+            nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+                q[0], q[1], q[2], q[3],
+            ))
+        };
+        // Perturbations about the plate's axes, as the σ are.
+        let turn = (rotation(truth.quat_wxyz) * rotation(mean.quat_wxyz).inverse()).scaled_axis();
+        z2.push(((truth.xyz_m[2] - mean.xyz_m[2]) / s.z_m).powi(2));
+        z2.push((turn.x / s.rx_rad).powi(2));
+        z2.push((turn.y / s.ry_rad).powi(2));
+    }
+    let mean_z2 = z2.iter().sum::<f64>() / z2.len() as f64;
+    println!("peg in plate after locate: mean (error / σ)² of z, rx, ry {mean_z2:.2}");
+    // 4σ of the mean of χ²₁ draws (σ² = 2 / count), as for the NEES.
+    assert!(
+        (mean_z2 - 1.0).abs() < 4.0 * (2.0 / z2.len() as f64).sqrt(),
+        "relative z, rx, ry: mean (error / σ)² {mean_z2:.2} over {n} seeds"
+    );
     assert!(
         (mean - 6.0).abs() < nees_band(6.0, nees.len()),
         "NEES {mean:.2} over {n} seeds"

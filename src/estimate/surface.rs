@@ -47,6 +47,54 @@ pub struct Plane {
     pub sigma_tilt: f64,
 }
 
+/// One draw of a surveyed table's error, common to every part standing on
+/// it: its height along the normal at the point it was surveyed at (its
+/// centre) and its two tilts, in the plane's basis (`h₂`'s components: a
+/// part resting on the table has `h₂` equal to `tilt`). At a part a
+/// distance `r` from the centre the tilt lifts the top by `tilt·r`, so two
+/// parts drawn with the same draw share the height and tilts they take from
+/// the table, and a part's height varies with σ² = σ_h² + σ_t² r² (the
+/// σ a part's own [`Plane`] states).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TableDraw {
+    /// Where the table's height was surveyed (m).
+    pub centre: Vector3<f64>,
+    /// The height's error there, along the normal (m).
+    pub height: f64,
+    /// The tilts' errors (rad).
+    pub tilt: Vector2<f64>,
+}
+
+impl TableDraw {
+    /// A draw of a table known to `sigma_height` at `centre` and to
+    /// `sigma_tilt` in each tilt.
+    pub fn sample<R: Rng + RngExt + ?Sized>(
+        centre: Vector3<f64>,
+        sigma_height: f64,
+        sigma_tilt: f64,
+        rng: &mut R,
+    ) -> TableDraw {
+        TableDraw {
+            centre,
+            height: rng.sample::<f64, _>(StandardNormal) * sigma_height,
+            tilt: Vector2::new(
+                rng.sample::<f64, _>(StandardNormal),
+                rng.sample::<f64, _>(StandardNormal),
+            ) * sigma_tilt,
+        }
+    }
+
+    /// The plane's noise `(z₁, z₂)` this draw gives a part resting on
+    /// `plane` (a plane of the same table through the part's foot): the
+    /// height at the plane's point, through the tilts' lever from the
+    /// centre, and the tilts.
+    pub fn noise_at(&self, plane: &Plane) -> (f64, Vector2<f64>) {
+        let (u, v) = basis(&plane.normal);
+        let lift = (u * self.tilt.x + v * self.tilt.y).dot(&(plane.point - self.centre));
+        (self.height + lift, self.tilt)
+    }
+}
+
 /// Which face of the part rests on the plane: a part-frame axis (unit,
 /// outward) and the half-extent along it.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -359,6 +407,14 @@ impl Rest {
         ) * self.plane.sigma_tilt;
         self.condition(draw, z1, z2).0
     }
+
+    /// [`Rest::condition_draw`] with the plane's noise from a draw of the
+    /// table's error shared with other parts ([`TableDraw`]), so that parts
+    /// conditioned on one draw keep the table's error in common.
+    pub fn condition_on_table(&self, draw: &Isometry3<f64>, table: &TableDraw) -> Isometry3<f64> {
+        let (z1, z2) = table.noise_at(&self.plane);
+        self.condition(draw, z1, z2).0
+    }
 }
 
 #[cfg(test)]
@@ -389,6 +445,81 @@ mod tests {
             Matrix3::from_diagonal(&Vector3::new(25e-6, 25e-6, 25e-6)),
         )
         .expect("valid")
+    }
+
+    /// Two boxes 0.3 m apart seen roughly, each conditioned on the table
+    /// with a draw of its error ([`TableDraw`]): a draw is where the table
+    /// moved rigidly by that error (lifted at its centre, turned about it,
+    /// as the simulated cell moves its table) puts each box, to 0.1 µm and
+    /// 0.1 µrad, the tilt's lever lifting the far box. Drawn with the same
+    /// draws the two share the table's error: their relative height varies
+    /// only by the tilts' lever across them, σ_t·0.3 m = 90 µm, against
+    /// √2 σ of either's height (and 0 µm for their relative tilts).
+    #[test]
+    fn parts_drawn_on_one_table_draw_stand_where_the_moved_table_puts_them() {
+        let half = Vector3::new(0.01, 0.025, 0.055);
+        let centre = Vector3::new(0.5, 0.0, 0.0);
+        let (sigma_height, sigma_tilt): (f64, f64) = (1e-4, 3e-4);
+        // A prior vague in height and tilts (σ 0.1 m, 0.7 rad): the
+        // posterior is the plane's.
+        let at = |x: f64, y: f64| {
+            let prior = PoseGaussian::new(
+                Isometry3::new(Vector3::new(x, y, 0.057), Vector3::new(0.04, -0.03, 0.2)),
+                Matrix3::identity() * 0.5,
+                Matrix3::identity() * 0.01,
+            )
+            .expect("valid");
+            let lever2 = (x - centre.x).powi(2) + (y - centre.y).powi(2);
+            let plane = Plane {
+                point: Vector3::new(x, y, 0.0),
+                normal: Vector3::z(),
+                sigma_height: (sigma_height.powi(2) + sigma_tilt.powi(2) * lever2).sqrt(),
+                sigma_tilt,
+            };
+            let (face, _) = Face::lowest(prior.mean(), &half, &plane.normal);
+            let rest = Rest::new(&prior, face, plane);
+            (prior, rest)
+        };
+        let (near, near_rest) = at(0.5, 0.05);
+        let (far, far_rest) = at(0.65, -0.25);
+        let mut rng = StdRng::seed_from_u64(11);
+        let (mut dz, mut dtilt) = (Vec::new(), Vec::new());
+        for _ in 0..4000 {
+            let table = TableDraw::sample(centre, sigma_height, sigma_tilt, &mut rng);
+            // The table's rigid motion this draw states: its top's normal
+            // n' with (u·(−n'), v·(−n')) = tilt, through the centre lifted.
+            let (u, v) = basis(&Vector3::z());
+            let normal = (Vector3::z() - u * table.tilt.x - v * table.tilt.y).normalize();
+            let top = centre + Vector3::z() * table.height;
+            for (prior, rest) in [(&near, &near_rest), (&far, &far_rest)] {
+                let drawn = rest.condition_on_table(prior.mean(), &table);
+                let foot = drawn * nalgebra::Point3::from(-Vector3::z() * half.z);
+                let gap = normal.dot(&(foot.coords - top));
+                // The prior keeps a share σ²_plane/σ²_prior of its own
+                // height and tilt (1.2 ppm, 0.2 ppm): a few nm and nrad.
+                assert!(gap.abs() < 1e-7, "the face {gap} m off the moved table");
+                let down = drawn.rotation * -Vector3::z();
+                assert!(
+                    (down + normal).norm() < 1e-7,
+                    "the face tilted off the table"
+                );
+            }
+            let a = near_rest.condition_on_table(near.mean(), &table);
+            let b = far_rest.condition_on_table(far.mean(), &table);
+            dz.push(b.translation.z - a.translation.z);
+            let (ta, tb) = (a.rotation * Vector3::z(), b.rotation * Vector3::z());
+            dtilt.push((tb - ta).norm());
+        }
+        let n = dz.len() as f64;
+        let mean = dz.iter().sum::<f64>() / n;
+        let sd = (dz.iter().map(|d| (d - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+        let lever = (0.15f64.powi(2) + 0.3f64.powi(2)).sqrt();
+        // 4000 draws: σ to 1.1 %.
+        assert!(
+            (sd / (sigma_tilt * lever) - 1.0).abs() < 0.04,
+            "σ of the relative height {sd}"
+        );
+        assert!(dtilt.iter().all(|t| *t < 1e-6), "relative tilt");
     }
 
     #[test]

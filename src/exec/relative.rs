@@ -4,10 +4,13 @@
 //! through, the arm's error for the held one) and recorded in the trace on
 //! `B`'s axes, with its NEES against the cell's truth when it knows it.
 
-use super::store::{CameraLink, Frame, PartBelief, jointly_with_camera};
+use super::store::{
+    CameraLink, Frame, PartBelief, Representation, jointly_with_camera, through_camera,
+};
 use super::trace::{RelativeRecord, SigmaRecord};
 use super::{Context, Stop};
 use crate::belief::Particles;
+use crate::estimate::surface::TableDraw;
 use crate::record::PoseRecord;
 use nalgebra::Isometry3;
 use rand::SeedableRng;
@@ -195,11 +198,19 @@ fn joint(
             Some(camera) if !ctx.config.independent => match ctx.camera_full(&camera) {
                 Ok(pose) => {
                     let cameras = pose.sample(n, rng);
+                    let tables = table_draws(ctx, n, rng);
                     match (
-                        jointly_with_camera(first, &camera, &cameras, rng),
-                        jointly_with_camera(second, &camera, &cameras, rng),
+                        located_through(first, &cameras, tables.as_deref(), rng),
+                        located_through(second, &cameras, tables.as_deref(), rng),
                     ) {
-                        (Some(f), Some(s)) => (f, s, format!("jointly through `{camera}`")),
+                        (Some((f, true)), Some((s, true))) if tables.is_some() => (
+                            f,
+                            s,
+                            format!("jointly through `{camera}` and the table both stand on"),
+                        ),
+                        (Some((f, _)), Some((s, _))) => {
+                            (f, s, format!("jointly through `{camera}`"))
+                        }
                         _ => independent(ctx, drawn.poses, second, tool, rng),
                     }
                 }
@@ -289,6 +300,43 @@ fn independent(
 ) -> Joint {
     let second = in_base(ctx, second, tool, rng).poses;
     (first, second, "independently".to_string())
+}
+
+/// `n` draws of the table's error, when the cell states the table.
+fn table_draws(ctx: &Context<'_>, n: usize, rng: &mut StdRng) -> Option<Vec<TableDraw>> {
+    let table = ctx.description.table.as_ref()?;
+    let centre = nalgebra::Vector3::new(table.centre_xy_m[0], table.centre_xy_m[1], table.height_m);
+    Some(
+        (0..n)
+            .map(|_| TableDraw::sample(centre, table.sigma_height_m, table.sigma_tilt_rad, rng))
+            .collect(),
+    )
+}
+
+/// Draws of a part located through a camera, one through each camera draw
+/// and, standing on the table, conditioned on it with each table draw
+/// (fresh ones without them) ([`through_camera`]); whether it stands on
+/// the table. `None` for a belief that is not a located Gaussian.
+fn located_through(
+    belief: &PartBelief,
+    cameras: &[Isometry3<f64>],
+    tables: Option<&[TableDraw]>,
+    rng: &mut StdRng,
+) -> Option<(Vec<Isometry3<f64>>, bool)> {
+    match (&belief.representation, &belief.link) {
+        (
+            Representation::Gaussian(_),
+            Some(CameraLink::Located {
+                camera_from_part,
+                rest,
+                ..
+            }),
+        ) => Some((
+            through_camera(cameras, tables, camera_from_part, rest.as_deref(), rng),
+            rest.is_some(),
+        )),
+        _ => None,
+    }
 }
 
 /// The camera both parts were located through, as Gaussians.

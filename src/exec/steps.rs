@@ -805,7 +805,13 @@ pub(super) fn squeeze(
     let (in_base, camera_draws) = match located_by {
         Some((camera, camera_from_part, rest)) => {
             let cameras = ctx.camera_full(&camera)?.sample(particles, &mut ctx.rng);
-            let poses = through_camera(&cameras, &camera_from_part, rest.as_deref(), &mut ctx.rng);
+            let poses = through_camera(
+                &cameras,
+                None,
+                &camera_from_part,
+                rest.as_deref(),
+                &mut ctx.rng,
+            );
             log.conversions.push(format!(
                 "{name}: Gaussian -> {particles} particles, drawn through `{camera}` (its pose error kept per particle)"
             ));

@@ -3,7 +3,7 @@
 //! particles recorded as they happen.
 
 use crate::belief::{FitConfig, FitReport, Fitted, Particles, PoseGaussian};
-use crate::estimate::surface::Rest;
+use crate::estimate::surface::{Rest, TableDraw};
 use nalgebra::Isometry3;
 use rand::rngs::StdRng;
 use schemars::JsonSchema;
@@ -193,10 +193,13 @@ pub struct CameraDraws {
 /// with each given draw of the camera's pose, a draw of the camera's own
 /// estimate of the part, composed (`base_from_camera ∘ camera_from_part`),
 /// then conditioned on the table when the part rests on it (`rest`), each
-/// draw with its own draw of the table's error. Parts drawn with the same
-/// camera draws share the camera's pose error.
+/// draw with the given draw of the table's error (`tables`, one per camera
+/// draw) or, without them, a fresh one. Parts drawn with the same camera
+/// draws share the camera's pose error; with the same table draws, the
+/// table's as well.
 pub fn through_camera(
     base_from_camera: &[Isometry3<f64>],
+    tables: Option<&[TableDraw]>,
     camera_from_part: &PoseGaussian,
     rest: Option<&Rest>,
     rng: &mut StdRng,
@@ -205,11 +208,13 @@ pub fn through_camera(
     base_from_camera
         .iter()
         .zip(seen.poses())
-        .map(|(c, p)| {
+        .enumerate()
+        .map(|(k, (c, p))| {
             let drawn = c * p;
-            match rest {
-                Some(rest) => rest.condition_draw(&drawn, rng),
-                None => drawn,
+            match (rest, tables.and_then(|t| t.get(k))) {
+                (Some(rest), Some(table)) => rest.condition_on_table(&drawn, table),
+                (Some(rest), None) => rest.condition_draw(&drawn, rng),
+                (None, _) => drawn,
             }
         })
         .collect()
@@ -325,6 +330,7 @@ pub fn jointly_with_camera(
             }),
         ) if located_by == camera => Some(through_camera(
             base_from_camera,
+            None,
             camera_from_part,
             rest.as_deref(),
             rng,
