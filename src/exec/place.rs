@@ -317,7 +317,6 @@ pub(super) fn place(
         ctx,
         &geometry,
         footprint.as_ref(),
-        &contact,
         regrasp,
         &mut out.record.regrasp,
         &mut out.log,

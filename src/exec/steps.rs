@@ -671,7 +671,6 @@ pub(super) fn grasp(
         ctx,
         &geometry,
         footprint.as_ref(),
-        &tool,
         Squeeze {
             particles,
             force,
@@ -754,14 +753,14 @@ pub(super) struct Squeeze {
     pub sigma_width: f64,
 }
 
-/// Closes the jaws at `tool` (the open jaws already around the part) and
-/// moves the part's base-frame belief through the squeeze into the
-/// gripper frame, weighted by the measured width.
+/// Closes the jaws where the tool stands (the open jaws already around the
+/// part) and moves the part's base-frame belief through the squeeze into
+/// the gripper frame at the tool's pose read once the squeeze has settled,
+/// weighted by the measured width.
 pub(super) fn squeeze(
     ctx: &mut Context<'_>,
     geometry: &PartGeometry,
     footprint: Option<&Footprint>,
-    tool: &Isometry3<f64>,
     Squeeze {
         particles,
         force,
@@ -782,6 +781,11 @@ pub(super) fn squeeze(
         }
     };
     record.measured_width_m = Some(measured);
+    // Where the hand stands once the squeeze has settled: a compliant hand
+    // gives under the grip (in the sim it sinks 30–45 µm on its joint
+    // while the pads close on a part standing on the table), and the part
+    // is held where the hand is, not where it was sent.
+    let held_at = ctx.cell(|c, _| c.tool_pose())?;
     // The prior in the gripper frame: each particle through its own draw of
     // the robot's positioning error, kept with it for the later steps.
     // A located belief is sampled through its camera: each particle with
@@ -861,7 +865,7 @@ pub(super) fn squeeze(
         .poses()
         .iter()
         .zip(&errors)
-        .map(|(p, e)| e.apply(tool).inverse() * p)
+        .map(|(p, e)| e.apply(&held_at).inverse() * p)
         .collect();
     // The squeeze moves the footprint's centre: a mesh part's particles
     // are of that point (the part's frame moved there) while it runs.
@@ -1346,7 +1350,9 @@ mod tests {
                 CallKind::OpenGripper,
                 CallKind::MoveTo,
                 CallKind::MoveTo,
-                CallKind::CloseGripper
+                CallKind::CloseGripper,
+                // Where the hand stands once the squeeze settled.
+                CallKind::ToolPose
             ]
         );
         // The plan: over the mean, z down, closing (tool x) along the box's x.
