@@ -15,7 +15,9 @@ expectation asks about (`expect A relative to B`), its NEES (6 dof). With
 `--axes`, also per step and part the mean (error / σ)² along each of the
 part's own axes (x y z rx ry rz: the error and the covariance's diagonal
 in the mean's frame, as the trace's `cov_*_part_frame`), which says which
-axis a NEES off its degrees of freedom comes from. Standard library only;
+axis a NEES off its degrees of freedom comes from, and per relative belief
+the same along the reference's axes (the record's σ are on them, its
+rotation perturbations left-multiplied). Standard library only;
 the binary defaults to target/release/sigmatask (`cargo build --release`).
 """
 
@@ -101,6 +103,26 @@ def axis_z2(record):
     return [(e * e / v if v > 0 else 0.0) for e, v in zip(trans + rot, variances)]
 
 
+def relative_axis_z2(record):
+    """(error / σ)² along x y z rx ry rz of the reference part's frame for
+    one relative record of a trace (`A` in `B`'s frame: the translation's
+    error in `B`'s coordinates, the rotation's as the left perturbation
+    log(R_truth R_meanᵀ), over the record's σ); `None` without a truth.
+    An axis held exact (σ = 0) reads 0."""
+    truth, mean = record.get("truth"), record.get("mean")
+    if not truth or not mean:
+        return None
+    r_mean = rotation(mean["quat_wxyz"])
+    r_truth = rotation(truth["quat_wxyz"])
+    trans = [t - m for t, m in zip(truth["xyz_m"], mean["xyz_m"])]
+    # (R_truth R_meanᵀ)[i][j] = Σ_k R_truth[i][k] R_mean[j][k].
+    left = [[sum(r_truth[i][k] * r_mean[j][k] for k in range(3)) for j in range(3)] for i in range(3)]
+    rot = rotation_log(left)
+    s = record["sigma"]
+    sigmas = [s["x_m"], s["y_m"], s["z_m"], s["rx_rad"], s["ry_rad"], s["rz_rad"]]
+    return [(e * e / (v * v) if v > 0 else 0.0) for e, v in zip(trans + rot, sigmas)]
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("task")
@@ -143,6 +165,7 @@ def main():
     nees = {}
     figures = {}
     axes = {}
+    relative_axes = {}
     for t in traces:
         for step in t["steps"]:
             key = f"{step['index']:2} {step.get('label') or step['verb']}"
@@ -153,9 +176,12 @@ def main():
                 if z2 is not None:
                     axes.setdefault((key, part), []).append(z2)
             for record in step.get("relative", []):
+                name = f"{record['part']} in {record['relative_to']}"
                 if record.get("nees") is not None:
-                    name = f"{record['part']} in {record['relative_to']}"
                     nees.setdefault((key, name, record["nees_dof"]), []).append(record["nees"])
+                z2 = relative_axis_z2(record) if args.axes else None
+                if z2 is not None:
+                    relative_axes.setdefault((key, name), []).append(z2)
             d = step["details"]
             if d.get("kind") != "insert":
                 continue
@@ -178,7 +204,14 @@ def main():
         print(f"{key:28} {name:28} mean {sum(values) / len(values):.3f} over {len(values)}")
     if axes:
         print("mean (error / σ)² along the part's axes (1 each when honest):")
-    for (key, part), rows in sorted(axes.items()):
+    print_axes(axes)
+    if relative_axes:
+        print("mean (error / σ)² of the relative beliefs along the reference's axes:")
+    print_axes(relative_axes)
+
+
+def print_axes(table):
+    for (key, part), rows in sorted(table.items()):
         means = [sum(r[i] for r in rows) / len(rows) for i in range(6)]
         cells = "  ".join(f"{a} {m:5.2f}" for a, m in zip(("x", "y", "z", "rx", "ry", "rz"), means))
         print(f"{key:28} {part:18} n={len(rows):4}  {cells}")

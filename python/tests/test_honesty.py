@@ -45,6 +45,22 @@ class AxisZ2Test(unittest.TestCase):
         for axis, (got, want) in enumerate(zip(z2, expected)):
             self.assertAlmostEqual(got, want, places=6, msg=f"axis {axis}: {z2}")
 
+    def test_a_relative_error_reads_on_the_references_axes(self):
+        # The mean turned a quarter about the reference's z; the truth 2 mm
+        # along the reference's y and turned 3 mrad about the reference's x
+        # (left-multiplied), which is the mean's −y: it must read on x.
+        mean_q = quaternion([0, 0, 1], math.pi / 2)
+        truth_q = times(quaternion([1, 0, 0], 3e-3), mean_q)
+        record = {
+            "mean": {"xyz_m": [0.01, 0.0, 0.05], "quat_wxyz": mean_q},
+            "truth": {"xyz_m": [0.01, 0.002, 0.05], "quat_wxyz": truth_q},
+            "sigma": {"x_m": 1e-3, "y_m": 1e-3, "z_m": 1e-5, "rx_rad": 1e-3, "ry_rad": 1e-3, "rz_rad": 0.0},
+        }
+        z2 = honesty.relative_axis_z2(record)
+        expected = [0.0, 4.0, 0.0, 9.0, 0.0, 0.0]
+        for axis, (got, want) in enumerate(zip(z2, expected)):
+            self.assertAlmostEqual(got, want, places=6, msg=f"axis {axis}: {z2}")
+
     def test_a_record_without_its_truth_has_no_figures(self):
         self.assertIsNone(honesty.axis_z2({"mean": {"xyz_m": [0, 0, 0], "quat_wxyz": [1, 0, 0, 0]}}))
 
