@@ -84,23 +84,43 @@ def rotation_log(r):
     return [e * angle / (2 * math.sin(angle)) for e in v]
 
 
-def axis_z2(record):
-    """(error / σ)² along the part's x y z rx ry rz for one part record of
-    a trace (the truth against the mean, in the mean's frame, over the
-    diagonal of `cov_trans_part_frame` and `cov_rot_part_frame`); `None`
-    without a truth. An axis the belief holds exact (σ = 0) reads 0."""
+def pose_error(record, frame):
+    """The truth's error against the mean of a trace record (x y z rx ry
+    rz): in the mean's frame (`frame="mean"`, the right perturbation, as a
+    part record's `cov_*_part_frame`) or in the frame the poses are written
+    in (`frame="outer"`, the left perturbation, as a relative record's σ);
+    `None` without a truth."""
     truth, mean = record.get("truth"), record.get("mean")
     if not truth or not mean:
         return None
     r_mean = rotation(mean["quat_wxyz"])
     r_truth = rotation(truth["quat_wxyz"])
     d = [t - m for t, m in zip(truth["xyz_m"], mean["xyz_m"])]
-    trans = [sum(r_mean[k][i] * d[k] for k in range(3)) for i in range(3)]
-    rot = rotation_log(transposed_times(r_mean, r_truth))
+    if frame == "mean":
+        trans = [sum(r_mean[k][i] * d[k] for k in range(3)) for i in range(3)]
+        return trans + rotation_log(transposed_times(r_mean, r_truth))
+    # (R_truth R_meanᵀ)[i][j] = Σ_k R_truth[i][k] R_mean[j][k].
+    left = [[sum(r_truth[i][k] * r_mean[j][k] for k in range(3)) for j in range(3)] for i in range(3)]
+    return d + rotation_log(left)
+
+
+def over(errors, variances):
+    """(error / σ)² per axis; an axis held exact (σ = 0) reads 0."""
+    return [(e * e / v if v > 0 else 0.0) for e, v in zip(errors, variances)]
+
+
+def axis_z2(record):
+    """(error / σ)² along the part's x y z rx ry rz for one part record of
+    a trace (the truth against the mean, in the mean's frame, over the
+    diagonal of `cov_trans_part_frame` and `cov_rot_part_frame`); `None`
+    without a truth. An axis the belief holds exact (σ = 0) reads 0."""
+    errors = pose_error(record, "mean")
+    if errors is None:
+        return None
     variances = [record["cov_trans_part_frame"][i][i] for i in range(3)] + [
         record["cov_rot_part_frame"][i][i] for i in range(3)
     ]
-    return [(e * e / v if v > 0 else 0.0) for e, v in zip(trans + rot, variances)]
+    return over(errors, variances)
 
 
 def relative_axis_z2(record):
@@ -109,18 +129,12 @@ def relative_axis_z2(record):
     error in `B`'s coordinates, the rotation's as the left perturbation
     log(R_truth R_meanᵀ), over the record's σ); `None` without a truth.
     An axis held exact (σ = 0) reads 0."""
-    truth, mean = record.get("truth"), record.get("mean")
-    if not truth or not mean:
+    errors = pose_error(record, "outer")
+    if errors is None:
         return None
-    r_mean = rotation(mean["quat_wxyz"])
-    r_truth = rotation(truth["quat_wxyz"])
-    trans = [t - m for t, m in zip(truth["xyz_m"], mean["xyz_m"])]
-    # (R_truth R_meanᵀ)[i][j] = Σ_k R_truth[i][k] R_mean[j][k].
-    left = [[sum(r_truth[i][k] * r_mean[j][k] for k in range(3)) for j in range(3)] for i in range(3)]
-    rot = rotation_log(left)
     s = record["sigma"]
     sigmas = [s["x_m"], s["y_m"], s["z_m"], s["rx_rad"], s["ry_rad"], s["rz_rad"]]
-    return [(e * e / (v * v) if v > 0 else 0.0) for e, v in zip(trans + rot, sigmas)]
+    return over(errors, [v * v for v in sigmas])
 
 
 def main():
