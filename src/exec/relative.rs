@@ -4,9 +4,7 @@
 //! through, the arm's error for the held one) and recorded in the trace on
 //! `B`'s axes, with its NEES against the cell's truth when it knows it.
 
-use super::store::{
-    CameraLink, Frame, PartBelief, Representation, jointly_with_camera, through_camera,
-};
+use super::store::{CameraLink, Frame, PartBelief, Representation, jointly_with_camera};
 use super::trace::{RelativeRecord, SigmaRecord};
 use super::{Context, Stop};
 use crate::belief::Particles;
@@ -187,7 +185,7 @@ fn joint(
     let drawn = in_base(ctx, first, tool, rng);
     let joint_second = match &drawn.cameras {
         Some((camera, cameras)) if !ctx.config.independent => {
-            jointly_with_camera(second, camera, cameras, rng)
+            jointly_with_camera(second, camera, cameras, None, rng)
                 .map(|poses| (poses, format!("jointly through `{camera}`")))
         }
         _ => None,
@@ -199,18 +197,18 @@ fn joint(
                 Ok(pose) => {
                     let cameras = pose.sample(n, rng);
                     let tables = table_draws(ctx, n, rng);
-                    match (
-                        located_through(first, &cameras, tables.as_deref(), rng),
-                        located_through(second, &cameras, tables.as_deref(), rng),
-                    ) {
-                        (Some((f, true)), Some((s, true))) if tables.is_some() => (
+                    let on_table =
+                        tables.is_some() && stands_on_table(first) && stands_on_table(second);
+                    let through = |part, rng: &mut StdRng| {
+                        jointly_with_camera(part, &camera, &cameras, tables.as_deref(), rng)
+                    };
+                    match (through(first, rng), through(second, rng)) {
+                        (Some(f), Some(s)) if on_table => (
                             f,
                             s,
                             format!("jointly through `{camera}` and the table both stand on"),
                         ),
-                        (Some((f, _)), Some((s, _))) => {
-                            (f, s, format!("jointly through `{camera}`"))
-                        }
+                        (Some(f), Some(s)) => (f, s, format!("jointly through `{camera}`")),
                         _ => independent(ctx, drawn.poses, second, tool, rng),
                     }
                 }
@@ -313,30 +311,15 @@ fn table_draws(ctx: &Context<'_>, n: usize, rng: &mut StdRng) -> Option<Vec<Tabl
     )
 }
 
-/// Draws of a part located through a camera, one through each camera draw
-/// and, standing on the table, conditioned on it with each table draw
-/// (fresh ones without them) ([`through_camera`]); whether it stands on
-/// the table. `None` for a belief that is not a located Gaussian.
-fn located_through(
-    belief: &PartBelief,
-    cameras: &[Isometry3<f64>],
-    tables: Option<&[TableDraw]>,
-    rng: &mut StdRng,
-) -> Option<(Vec<Isometry3<f64>>, bool)> {
-    match (&belief.representation, &belief.link) {
+/// Whether a belief is a part located standing on the table.
+fn stands_on_table(belief: &PartBelief) -> bool {
+    matches!(
+        (&belief.representation, &belief.link),
         (
             Representation::Gaussian(_),
-            Some(CameraLink::Located {
-                camera_from_part,
-                rest,
-                ..
-            }),
-        ) => Some((
-            through_camera(cameras, tables, camera_from_part, rest.as_deref(), rng),
-            rest.is_some(),
-        )),
-        _ => None,
-    }
+            Some(CameraLink::Located { rest: Some(_), .. })
+        )
+    )
 }
 
 /// The camera both parts were located through, as Gaussians.

@@ -463,7 +463,8 @@ pub(super) fn support_draws(
     }) = link
         && base_from_camera.len() == n
         && !ctx.config.independent
-        && let Some(draws) = jointly_with_camera(support, camera, base_from_camera, &mut ctx.rng)
+        && let Some(draws) =
+            jointly_with_camera(support, camera, base_from_camera, None, &mut ctx.rng)
     {
         return (draws, SupportSource::SharedCamera);
     }

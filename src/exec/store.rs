@@ -311,13 +311,16 @@ fn reanchored(
 /// Draws of `target` made jointly with draws of the camera's pose (one per
 /// draw, `base_from_camera`), when `target` shares that camera's error:
 /// a located Gaussian is drawn through each camera draw
-/// ([`through_camera`]); particles drawn through the camera are re-anchored
-/// on them ([`reanchored`]). `None` when the target shares nothing with the
+/// ([`through_camera`]) and, standing on the table, conditioned on it with
+/// the table draw of the same index when `tables` are given (fresh ones
+/// without them); particles drawn through the camera are re-anchored on
+/// them ([`reanchored`]). `None` when the target shares nothing with the
 /// camera.
 pub fn jointly_with_camera(
     target: &PartBelief,
     camera: &str,
     base_from_camera: &[Isometry3<f64>],
+    tables: Option<&[TableDraw]>,
     rng: &mut StdRng,
 ) -> Option<Vec<Isometry3<f64>>> {
     match (&target.representation, &target.link) {
@@ -330,7 +333,7 @@ pub fn jointly_with_camera(
             }),
         ) if located_by == camera => Some(through_camera(
             base_from_camera,
-            None,
+            tables,
             camera_from_part,
             rest.as_deref(),
             rng,

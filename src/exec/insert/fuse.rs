@@ -121,7 +121,7 @@ pub(super) fn fuse(
     };
     let joint = match &cameras {
         Some((camera, draws)) if !ctx.config.independent => {
-            jointly_with_camera(&target_belief, camera, draws, &mut ctx.rng)
+            jointly_with_camera(&target_belief, camera, draws, None, &mut ctx.rng)
         }
         _ => None,
     };

@@ -162,6 +162,7 @@ fn relative_draws(
             target,
             &held_camera.camera,
             &held_camera.base_from_camera,
+            None,
             &mut ctx.rng,
         )
         .map(|draws| (held_camera.camera.clone(), draws)),
