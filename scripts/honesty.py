@@ -2,9 +2,10 @@
 """Honesty of a task's beliefs over seeded runs, against the sim's truth.
 
     python3 scripts/honesty.py tasks/single_pin.task 200 [--cell CELL.toml] [--bin PATH]
-                               [--axes] [--keep DIR | --from DIR]
+                               [--axes] [--first S] [--keep DIR | --from DIR]
 
-Runs `sigmatask run TASK --seed S --json` for seeds 0..N-1 (two at a time)
+Runs `sigmatask run TASK --seed S --json` for seeds 0..N-1 (or S..S+N-1
+with `--first S`; two at a time)
 (`--keep DIR` leaves the traces in DIR; `--from DIR` reads the traces a
 run with `--keep` left there instead of running) and prints, per step and part, the mean NEES of the truth under the belief
 with its degrees of freedom and the share inside the 95 % region; for each
@@ -144,6 +145,7 @@ def main():
     parser.add_argument("--cell")
     parser.add_argument("--bin", default="target/release/sigmatask")
     parser.add_argument("--axes", action="store_true", help="per-axis (error / σ)² in the part's frame")
+    parser.add_argument("--first", type=int, default=0, metavar="S", help="the first seed (default 0)")
     where = parser.add_mutually_exclusive_group()
     where.add_argument("--keep", metavar="DIR", help="leave the traces in DIR")
     where.add_argument("--from", dest="source", metavar="DIR", help="read DIR's traces instead of running")
@@ -166,7 +168,7 @@ def main():
                 traces = list(
                     pool.map(
                         lambda s: run(args.bin, args.task, s, args.cell, folder),
-                        range(args.runs),
+                        range(args.first, args.first + args.runs),
                     )
                 )
     traces = [t for t in traces if t]
