@@ -366,6 +366,13 @@ pub(super) fn release(
     );
     let speed = ctx.free_speed();
     ctx.cell(|c, k| c.move_to(&retreat, speed, k))?;
+    // What the jaws do to the part as they open is not modelled: in the sim
+    // they push it along their closing axis (47 ± 45 µm over seeds 0–99 of
+    // `tasks/single_pin.task`) and turn it back about its axis towards the
+    // hand's angle (by 0.44 of its error in the hand).
+    out.log.approximations.push(format!(
+        "{name}: let go where the jaws held it (the push and the turn of their opening are not modelled)"
+    ));
     let Some(held) = ctx.store.get(&name).cloned() else {
         return Err(ExecError::Internal(format!("release of {name}, which has no belief")).into());
     };
