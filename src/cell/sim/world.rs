@@ -295,6 +295,15 @@ impl SimWorld {
     /// Advances the world by one step. The left pad follows the mirror of
     /// the right pad, like the linkage of a parallel gripper, so a squeeze
     /// centres the part between them.
+    ///
+    /// It follows where the right pad was at the start of the step, one
+    /// step behind, and the grasp model's figures are measured with that:
+    /// a left pad led to where the right one will be (its motion over the
+    /// last step ahead) leaves the box of `tasks/single_pin.task` turned
+    /// in the hand by a fifth of today's error ((error / σ)² of its angle
+    /// about the vertical 1.04 → 0.05, of its tilt 0.53 → 0.12, over seeds
+    /// 0–99) and off centre across the jaws (0.98 → 1.70); led only while
+    /// opening, it changes neither the grasp nor the release.
     pub fn step(&mut self) {
         let coordinate = self.pad_offsets()[1];
         if (coordinate - self.mirror_target).abs() > 1e-7 {
