@@ -297,13 +297,15 @@ impl SimWorld {
     /// centres the part between them.
     ///
     /// It follows where the right pad was at the start of the step, one
-    /// step behind, and the grasp model's figures are measured with that:
-    /// a left pad led to where the right one will be (its motion over the
-    /// last step ahead) leaves the box of `tasks/single_pin.task` turned
-    /// in the hand by a fifth of today's error ((error / σ)² of its angle
-    /// about the vertical 1.04 → 0.05, of its tilt 0.53 → 0.12, over seeds
-    /// 0–99) and off centre across the jaws (0.98 → 1.70); led only while
-    /// opening, it changes neither the grasp nor the release.
+    /// step behind, and the grasp model's figures are measured with that.
+    /// Led to where the right pad will be (its motion over the last step
+    /// ahead) whenever that pad moves outwards, the left one leaves the box
+    /// of `tasks/single_pin.task` turned in the hand by a fifth of today's
+    /// error ((error / σ)² of its angle about the vertical 1.04 → 0.05, of
+    /// its tilt 0.53 → 0.12, over seeds 0–99) and off centre across the
+    /// jaws (0.98 → 1.70); led both ways, 7.7 across the jaws and 3 runs in
+    /// 100 failed; led only while the gripper opens, neither the grasp nor
+    /// the release changed.
     pub fn step(&mut self) {
         let coordinate = self.pad_offsets()[1];
         if (coordinate - self.mirror_target).abs() > 1e-7 {
