@@ -367,7 +367,7 @@ pub(super) fn release(
     let speed = ctx.free_speed();
     ctx.cell(|c, k| c.move_to(&retreat, speed, k))?;
     // What the jaws do to the part as they open is not modelled: in the sim
-    // they push it along their closing axis (47 ± 45 µm over seeds 0–99 of
+    // they push it along their closing axis (48 ± 43 µm over seeds 0–99 of
     // `tasks/single_pin.task`) and turn it back about its axis towards the
     // hand's angle (by 0.44 of its error in the hand).
     out.log.approximations.push(format!(
