@@ -368,6 +368,22 @@ pub struct PatternRecord {
     pub covered_mass: f64,
 }
 
+/// A search by pecks (lift, step, press), in place of a pattern.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct PeckRecord {
+    /// How many pecks are planned.
+    pub count: usize,
+    /// The radius each catches within (m): half the capture width.
+    pub reach_m: f64,
+    /// The belief's mass they catch.
+    pub covered_mass: f64,
+    /// The expected number until the hole is caught (every peck for the
+    /// mass none catches).
+    pub expected_count: f64,
+    /// Their offsets, in order (target plane, m).
+    pub points_m: Vec<[f64; 2]>,
+}
+
 /// The rotation search of `insert pins=2` about the first pin's axis.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct RotationSearchRecord {
@@ -437,8 +453,11 @@ pub struct InsertRecord {
     /// The pattern and its coverage.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub pattern: Option<PatternRecord>,
-    /// The pattern's predicted expected search time (s), with the turns of
-    /// a rotation search.
+    /// Pecks in place of the pattern, for a target free on a pin.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pecks: Option<PeckRecord>,
+    /// The predicted expected search time of the search that runs (s): the
+    /// pattern's, with the turns of a rotation search, or the pecks'.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub predicted_expected_time_s: Option<f64>,
     /// The lower bound on any search of the offset belief (s): the 2-D

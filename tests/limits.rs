@@ -51,15 +51,17 @@ fn within_limits_of(task: &str, n: u64) {
     ignore = "run in release: cargo test --release --test limits"
 )]
 fn stack_stays_within_the_limits() {
-    // Three parts and two insertions: a quarter of the trials in the debug
-    // suite, which runs the sim several times slower.
+    // Three parts and two insertions: half the trials (as many insertions
+    // as the other tasks'), a quarter in the debug suite, which runs the
+    // sim several times slower. Its 100 trials were 700 s of the release
+    // stage's CPU.
     let n = trials();
     within_limits_of(
         "tasks/stack.task",
         if cfg!(debug_assertions) {
             n.div_ceil(4)
         } else {
-            n
+            n.div_ceil(2)
         },
     );
 }

@@ -5,17 +5,14 @@
 //! independent (`ExecConfig::independent`).
 //!
 //! The test asserts the joint region and predicted time at least 1.5×
-//! smaller; the success rate and the offset's NEES are printed. In the
-//! long run (100 seeds, each pin 1 mm shorter than its hole is deep):
-//! region 1.36 against 3.16 mm² (2.33×), predicted time 0.20 against
-//! 1.36 s (6.90×), offset NEES 1.76 for 2, 99 of 100 succeed (the target is
-//! all of them). The failure, seed 73, is a 14 s search over the middle
-//! part, free on the base's pin: the press's friction drags its top
-//! sideways and tips it within that pin's clearance by 77 mrad (4.4°;
-//! the clearance leaves 2c over the 14 mm engaged, 71 mrad) and turns it
-//! by 40 mrad, so its pin leaves the searched region. A press of 4 N instead of
-//! 10 N tips it as far (`exec/insert/drag.rs` models the drag for the
-//! beliefs afterwards, not for the search).
+//! smaller; the success rate and the offset's NEES are printed. The top
+//! part's search is by pecks (lift, step, press), since the middle part is
+//! free on the base's pin: a press sliding across it drags it (seed 73
+//! failed so, its middle part tipped 77 mrad within the base pin's
+//! clearance, 99 of 100 succeeding), and pecks are planned for either
+//! belief, so the predicted times compared are the pecks'. Over 100 seeds
+//! (`python3 scripts/honesty.py tasks/stack.task 100`) all 100 succeed and
+//! the top offset's NEES is 1.76 for 2.
 //!
 //! Seeds: 4 in the debug default suite, 20 in release;
 //! `SIGMATASK_STACK_SEEDS=100 cargo test --release --test stack --
@@ -91,4 +88,47 @@ fn the_top_insertion_searches_what_the_joint_belief_leaves() {
     );
     assert!(area_i / area_j >= 1.5, "{area_i} vs {area_j}");
     assert!(time_i / time_j >= 1.5, "{time_i} vs {time_j}");
+}
+
+/// The middle part, free on the base's pin, is searched over by pecks
+/// (lift, step, press) and not by a press sliding across it. Seed 73 is
+/// the run whose sliding search dragged it 1.6 mm and tipped it 77 mrad
+/// until its pin left the searched region (14 s, hole not found): pecked,
+/// its hole is found by the second peck and the middle part moves by
+/// about 0.1 mm and 2 mrad while the top part goes on.
+#[test]
+fn a_free_target_is_pecked_not_dragged() {
+    let traces = runs::traces_over("tasks/stack.task", None, 73..74, |_| {});
+    let trace = &traces[0];
+    assert_eq!(trace.outcome, RunOutcome::Succeeded, "{:?}", trace.outcome);
+    let at = trace
+        .steps
+        .iter()
+        .position(|s| s.label.as_deref() == Some("second"))
+        .expect("the second insertion");
+    let record = trace.steps[at].details.insert().expect("an insertion");
+    let pecks = record.pecks.as_ref().expect("pecked");
+    assert!(pecks.count > 1 && pecks.covered_mass > 0.95, "{pecks:?}");
+    let truth = |i: usize| {
+        trace.steps[i].parts["mid"]
+            .truth
+            .expect("the sim knows the truth")
+    };
+    let (before, after) = (truth(at - 1), truth(at));
+    let moved = (0..3)
+        .map(|i| (after.xyz_m[i] - before.xyz_m[i]).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    let dot = (0..4)
+        .map(|i| after.quat_wxyz[i] * before.quat_wxyz[i])
+        .sum::<f64>()
+        .abs()
+        .min(1.0);
+    let turned = 2.0 * dot.acos();
+    assert!(
+        moved < 3e-4 && turned < 5e-3,
+        "the middle part moved {:.3} mm and turned {:.2} mrad",
+        moved * 1e3,
+        turned * 1e3
+    );
 }

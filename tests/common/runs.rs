@@ -19,13 +19,23 @@ pub fn traces_configured(
     n: u64,
     configure: impl Fn(&mut ExecConfig) + Sync,
 ) -> Vec<Trace> {
+    traces_over(task, cell, 0..n, configure)
+}
+
+/// [`traces_configured`] over the given seeds.
+pub fn traces_over(
+    task: &str,
+    cell: Option<&str>,
+    seeds: std::ops::Range<u64>,
+    configure: impl Fn(&mut ExecConfig) + Sync,
+) -> Vec<Trace> {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let path = root.join(task);
     let source = std::fs::read_to_string(&path).expect("task");
     let cell_path = cell.map(|c| root.join(c));
     let compiled = sigmatask::compile_in(&source, Some(&path), cell_path.as_deref());
     let task = compiled.task.expect("checks");
-    (0..n)
+    seeds
         .into_par_iter()
         .map(|seed| {
             let mut cell = sigmatask::cell::open(&compiled.cell, seed).expect("opens");

@@ -1,6 +1,9 @@
 //! A target that is not fixed but sits on another part's pin, pressed and
 //! swept across by a search: the press can drag it within that pin's
-//! clearance and turn it about the pin, which nothing measures.
+//! clearance and turn it about the pin, which nothing measures. A
+//! one-pin search over such a target pecks instead (`search.rs`) and is
+//! not dragged; a rotation search (`pins=2`) still slides at each turn,
+//! and this models what that does.
 //!
 //! Measured in the sim on `tasks/stack.task` (the top part's search over
 //! the middle part, free on the base's pin), seeds 0–19 and 73: a hole

@@ -19,7 +19,12 @@
 //!    follow the pattern pressing with `force` until the depth drops (the
 //!    hole is found) or the path or `timeout` runs out (a pattern passed
 //!    without a drop is followed once more, half a spacing across), then
-//!    push to depth with the wrist re-centred where the hand is.
+//!    push to depth with the wrist re-centred where the hand is. A target
+//!    free on another part's pin is searched by pecks instead
+//!    (`search::Pecks`: lift, step, press along the axis, on a hexagonal
+//!    lattice of the capture's radius, greedy in the belief's mass): a
+//!    press sliding across it drags it and tips it within that pin's
+//!    clearance (`drag.rs`), whatever its force.
 //! 5. **Measurement.** Home, the held feature is on the target's axis to
 //!    the clearance: fused into both parts' beliefs (`fuse.rs`), and the
 //!    part seated on the target's face for its release.
@@ -87,6 +92,11 @@ const DEPTH_DROP: f64 = 1.0e-3;
 const CATCH_FRACTION: f64 = 0.75;
 const MAX_CATCHES: usize = 20;
 const LIFT_OFF: f64 = 1e-3;
+/// A peck's lift above the contact before its step (m): clear of a face
+/// tilted by a camera's 0.3° over the few millimetres of a step.
+const PECK_LIFT: f64 = 5e-4;
+/// At most this many pecks: 0.45 mm cells over a 12 × 12 mm region.
+const MAX_PECKS: usize = 800;
 /// Push-in: speed (m/s) and how short of full depth still counts (m).
 const PUSH_SPEED: f64 = 0.005;
 const DEPTH_TOLERANCE: f64 = 1.5e-3;
@@ -233,7 +243,14 @@ pub(super) fn insert(
     };
     let start = approach(ctx, &s, &plan)?;
     let searched = search(ctx, insert, &s, &plan, start, out)?;
-    if out.record.path_length_m.is_some_and(|l| l > 0.0) {
+    if plan.pecks.is_some() {
+        if out.record.path_length_m.is_some_and(|l| l > 0.0) {
+            out.log.approximations.push(format!(
+                "{}: pecked, pressed only along its pin's axis: taken as not moved",
+                s.target.name
+            ));
+        }
+    } else if out.record.path_length_m.is_some_and(|l| l > 0.0) {
         let pressed = out.record.search_time_s.unwrap_or(0.0);
         drag::drag(ctx, &s.target.name, pressed, &mut out.log);
     }

@@ -3,7 +3,7 @@
 //! description), the second pin's plan, the region and the pattern, and the
 //! trace's record of them. The planning itself is `plan::insert`'s.
 
-use super::{APPROACH_GAP, APPROACH_SPEED, OFFSET_SAMPLES, Setup};
+use super::{APPROACH_GAP, APPROACH_SPEED, MAX_PECKS, OFFSET_SAMPLES, PECK_LIFT, Setup};
 use crate::check::{Insert, Spiral};
 use crate::exec::store::jointly_with_camera;
 use crate::exec::{Context, ExecError, Step};
@@ -12,11 +12,11 @@ use crate::plan::insert::{
     SecondPin, contact_pose, offset_draws, plan_second_pin,
 };
 use crate::record::{
-    InsertRecord, PatternRecord, PoseRecord, Refusal, RegionRecord, SecondPinRecord,
+    InsertRecord, PatternRecord, PeckRecord, PoseRecord, Refusal, RegionRecord, SecondPinRecord,
 };
 use crate::search::pattern::Coverage;
 use crate::search::pattern::lower_bound_length;
-use crate::search::{Ellipse, Pattern};
+use crate::search::{Ellipse, Pattern, Pecks};
 use nalgebra::{Isometry3, Matrix2, Point3, Vector2, Vector3};
 
 /// The plan of the motion and the search.
@@ -26,6 +26,8 @@ pub(super) struct Plan {
     pub(super) turns: RotationPlan,
     pub(super) region: Ellipse,
     pub(super) pattern: Pattern,
+    /// Pecks instead of the pattern, for a target a sliding press drags.
+    pub(super) pecks: Option<Pecks>,
     /// The pattern's spacing and the effective capture width (m).
     pub(super) w: f64,
     pub(super) capture: f64,
@@ -99,12 +101,14 @@ pub(super) fn plan(
         out.record.true_offset_nees = cov.try_inverse().map(|inv| (d.transpose() * inv * d)[0]);
     }
     let height_sigma = draws.height_sigma();
+    let pecks = pecked(ctx, s, &draws, capture, &coverage, turns.turns.len(), out);
     let plan = Plan {
         draws,
         height_sigma,
         turns,
         region,
         pattern,
+        pecks,
         w,
         capture,
         goal,
@@ -362,6 +366,59 @@ fn region_and_pattern(
             .collect(),
     );
     (region, pattern, coverage)
+}
+
+/// Pecks in place of the pattern when the target sits free on another
+/// part's pin (a sliding press drags it: `drag.rs`), with their record; the
+/// predicted time becomes theirs. A rotation search keeps its pattern (its
+/// passes lift off between turns already), and says so.
+fn pecked(
+    ctx: &Context<'_>,
+    s: &Setup,
+    draws: &OffsetDraws,
+    capture: f64,
+    coverage: &Coverage,
+    turns: usize,
+    out: &mut Step<InsertRecord>,
+) -> Option<Pecks> {
+    let seat = ctx.store.seat_of(&s.target.name)?;
+    seat.pinned?;
+    let target = &s.target.name;
+    if turns > 1 {
+        out.log.approximations.push(format!(
+            "{target}: free on {}'s pin, searched by sliding at each turn (pecks are for one pin): the press may drag it",
+            seat.target
+        ));
+        return None;
+    }
+    let pecks = Pecks::plan(
+        &draws.offsets,
+        capture / 2.0,
+        coverage.covered_mass,
+        MAX_PECKS,
+    );
+    // Each peck after the first: the lift and the step as minimum-jerk
+    // moves (1.875 × distance / peak speed), the press down at speed; the
+    // cell's own settling between moves is not counted.
+    let count = pecks.expected_count();
+    let step = pecks.travel() / (pecks.points.len().max(2) - 1) as f64;
+    let per_peck = (1.875 * (PECK_LIFT + step) + PECK_LIFT) / APPROACH_SPEED;
+    let predicted = (count - 1.0).max(0.0) * per_peck;
+    out.log.approximations.push(format!(
+        "{target}: free on {}'s pin: searched by {} pecks (lift {:.1} mm, step, press along the axis), not by sliding across it, which drags it",
+        seat.target,
+        pecks.points.len(),
+        PECK_LIFT * 1e3
+    ));
+    out.record.pecks = Some(PeckRecord {
+        count: pecks.points.len(),
+        reach_m: pecks.reach,
+        covered_mass: pecks.covered_mass(),
+        expected_count: count,
+        points_m: pecks.points.iter().map(|p| [p.x, p.y]).collect(),
+    });
+    out.record.predicted_expected_time_s = Some(predicted);
+    Some(pecks)
 }
 
 /// A rotation search's predicted time (the expected passes before the turn

@@ -3,8 +3,8 @@
 
 use super::plan::Plan;
 use super::{
-    APPROACH_SPEED, CATCH_FRACTION, CONTACT_FORCE, DEPTH_DROP, LIFT_OFF, MAX_CATCHES, Setup,
-    TRAVEL_CLEARANCE, TURN_LIFT,
+    APPROACH_SPEED, CATCH_FRACTION, CONTACT_FORCE, DEPTH_DROP, LIFT_OFF, MAX_CATCHES, PECK_LIFT,
+    Setup, TRAVEL_CLEARANCE, TURN_LIFT,
 };
 use crate::cell::{
     CompliantPath, FeatureShape, GuardedMove, GuardedOutcome, PathOutcome, StopCondition,
@@ -14,6 +14,7 @@ use crate::check::Insert;
 use crate::exec::{Context, Step, Stop};
 use crate::plan::insert::{RotationPlan, turned_about};
 use crate::record::InsertRecord;
+use crate::search::Pecks;
 use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector2, Vector3};
 
 /// The passes of a search and how to move between them.
@@ -149,6 +150,75 @@ fn search_passes(
         }
     }
     searched.search_time = searched.t0.map_or(0.0, |t0| ctx.now() - t0);
+    Ok(())
+}
+
+/// Pecks in order from the first contact (the first peck) until one goes
+/// down: each lifts [`PECK_LIFT`] off, steps to its point and presses along
+/// the axis, all at the approach's speed (lifted, the step presses nothing:
+/// the search's path speed is for sliding). A peck that goes [`DEPTH_DROP`] deeper than the first contact
+/// (or meets nothing) has found the hole. Nothing slides across the target.
+fn peck_passes(
+    ctx: &mut Context<'_>,
+    plan: &Passes<'_>,
+    pecks: &Pecks,
+    searched: &mut Searched,
+) -> Result<(), Stop> {
+    let down = Unit::new_normalize(-plan.axis);
+    let contact = match ctx.cell(|c, k| c.guarded_move(&plan.approach, k))? {
+        GuardedOutcome::Contact { base_from_tool, .. } => base_from_tool,
+        GuardedOutcome::NoContact { .. } => {
+            searched.no_resistance = true;
+            searched.found = true;
+            searched.passes.push((0, false, Vec::new()));
+            return Ok(());
+        }
+    };
+    searched.touched = Some(contact);
+    let t0 = ctx.now();
+    searched.t0 = Some(t0);
+    let centre = contact.translation.vector;
+    let mut visited = vec![pecks.points[0]];
+    let press = GuardedMove {
+        direction: down,
+        travel: PECK_LIFT + 2.0 * DEPTH_DROP,
+        speed: APPROACH_SPEED,
+        stop: StopCondition::ForceAbove {
+            newtons: CONTACT_FORCE,
+        },
+    };
+    let mut here = contact;
+    for q in &pecks.points[1..] {
+        if ctx.now() - t0 >= plan.timeout {
+            break;
+        }
+        let at = centre - plan.plane * Vector3::new(q.x, q.y, 0.0);
+        let lifted = Isometry3::from_parts(
+            Translation3::from(here.translation.vector + plan.axis * PECK_LIFT),
+            contact.rotation,
+        );
+        let over = Isometry3::from_parts(
+            Translation3::from(at + plan.axis * PECK_LIFT),
+            contact.rotation,
+        );
+        ctx.cell(|c, k| c.move_to(&lifted, APPROACH_SPEED, k))?;
+        ctx.cell(|c, k| c.move_to(&over, APPROACH_SPEED, k))?;
+        visited.push(*q);
+        let end = match ctx.cell(|c, k| c.guarded_move(&press, k))? {
+            GuardedOutcome::Contact { base_from_tool, .. } => base_from_tool,
+            GuardedOutcome::NoContact { .. } => {
+                searched.found = true;
+                break;
+            }
+        };
+        here = end;
+        if (end.translation.vector - centre).dot(&down) >= DEPTH_DROP {
+            searched.found = true;
+            break;
+        }
+    }
+    searched.passes.push((0, false, visited));
+    searched.search_time = ctx.now() - t0;
     Ok(())
 }
 
@@ -357,7 +427,11 @@ pub(super) fn search(
         timeout: options.timeout,
     };
     let mut searched = Searched::default();
-    if let Err(stop) = search_passes(ctx, &passes, &mut searched) {
+    let done = match &plan.pecks {
+        Some(pecks) => peck_passes(ctx, &passes, pecks, &mut searched),
+        None => search_passes(ctx, &passes, &mut searched),
+    };
+    if let Err(stop) = done {
         out.record.search_time_s = searched.t0.map(|t0| ctx.now() - t0);
         return Err(stop);
     }
