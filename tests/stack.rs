@@ -10,9 +10,10 @@
 //! free on the base's pin: a press sliding across it drags it (seed 73
 //! failed so, its middle part tipped 77 mrad within the base pin's
 //! clearance, 99 of 100 succeeding), and pecks are planned for either
-//! belief, so the predicted times compared are the pecks'. Over 100 seeds
-//! (`python3 scripts/honesty.py tasks/stack.task 100`) all 100 succeed and
-//! the top offset's NEES is 1.76 for 2.
+//! belief, so the predicted times compared are the pecks'. In the long
+//! run (100 seeds, below): region 1.36 against 3.16 mm² (2.33×), the
+//! pecks' predicted time 0.86 against 5.19 s (6.02×), the top offset's
+//! NEES 1.76 for 2, and 100 of 100 succeed.
 //!
 //! Seeds: 4 in the debug default suite, 20 in release;
 //! `SIGMATASK_STACK_SEEDS=100 cargo test --release --test stack --
