@@ -3,8 +3,9 @@
 //! Consumes planar beliefs (a mean and a 2×2 covariance, or samples) of
 //! where a hole lies relative to its pin; produces search regions
 //! ([`Ellipse`], fitted with clarabel for sampled beliefs), search paths
-//! ([`pattern::Pattern`], or [`Pecks`] for a target a sliding press would drag) and their analysis (expected search length, mass
-//! covered, largest gap, the lower bound). Uses nalgebra and clarabel; knows
+//! ([`pattern::Pattern`], or [`Pecks`] for a target a sliding press would
+//! drag) and their analysis (expected search length, mass covered, largest
+//! gap, the lower bound). Uses nalgebra and clarabel; knows
 //! nothing of the language, the executor or any cell.
 
 pub mod pattern;

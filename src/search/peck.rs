@@ -11,8 +11,8 @@
 //! All pecks cost about the same, so the order is greedy in the belief's
 //! mass: each peck the lattice point that catches most of what the pecks
 //! before it did not (the point the approach lands on, the origin, is
-//! always the first). Greedy is within 1 − 1/e of the best set of that
-//! size, and each mass is exact on the samples it is planned on.
+//! always the first). Each mass is exact on the samples it is planned on,
+//! and the masses never grow along the order.
 
 use nalgebra::Vector2;
 use std::collections::HashMap;
@@ -31,7 +31,7 @@ pub struct Pecks {
 impl Pecks {
     /// The pecks that catch at least `coverage` of the `samples` (offsets,
     /// m) within `reach` (m) of one of them: the origin, then the lattice
-    /// lattice points by the share of the samples they catch that no peck
+    /// points by the share of the samples they catch that no peck
     /// before them did. At most `max` pecks; none that catches nothing new,
     /// except the origin.
     pub fn plan(samples: &[Vector2<f64>], reach: f64, coverage: f64, max: usize) -> Pecks {

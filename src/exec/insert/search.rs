@@ -156,8 +156,9 @@ fn search_passes(
 /// Pecks in order from the first contact (the first peck) until one goes
 /// down: each lifts [`PECK_LIFT`] off, steps to its point and presses along
 /// the axis, all at the approach's speed (lifted, the step presses nothing:
-/// the search's path speed is for sliding). A peck that goes [`DEPTH_DROP`] deeper than the first contact
-/// (or meets nothing) has found the hole. Nothing slides across the target.
+/// the search's path speed is for sliding). A peck that goes
+/// [`DEPTH_DROP`] deeper than the first contact (or meets nothing) has
+/// found the hole. Nothing slides across the target.
 fn peck_passes(
     ctx: &mut Context<'_>,
     plan: &Passes<'_>,
