@@ -215,6 +215,16 @@ fn the_second_pin_is_found_by_turning_about_the_first() {
     assert_eq!(d.lower_bound_s(), Some(bound));
     let predicted = d.predicted_expected_time_s.expect("predicted");
     assert!(bound > 0.0 && bound < predicted, "{bound} {predicted}");
+    // The time model the prediction uses accounts for the search that ran:
+    // its path at the path speed and a reposition between turns. Measured
+    // 1.08× (the rest: a caught rim's lift-off and each pass's press
+    // settling); a reposition of the approach's gap up and down alone, as
+    // the prediction had before it counted the lift, the minimum-jerk moves
+    // and the arm's rests, made it 1.28×.
+    let path = d.path_length_m.expect("path") / sigmatask::check::defaults::INSERT_SPEED;
+    let reposition = plan.reposition_s.expect("reposition") * (passes - 1) as f64;
+    let took = d.search_time_s.expect("time") / (path + reposition);
+    assert!((1.0..1.15).contains(&took), "{took:.3}×");
 }
 
 #[test]

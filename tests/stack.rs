@@ -110,6 +110,23 @@ fn a_free_target_is_pecked_not_dragged() {
     let record = trace.steps[at].details.insert().expect("an insertion");
     let pecks = record.pecks.as_ref().expect("pecked");
     assert!(pecks.count > 1 && pecks.covered_mass > 0.95, "{pecks:?}");
+    // A peck takes what the prediction allows one: the lift and the step
+    // as minimum-jerk moves, the press, and the arm's rests around them.
+    // Measured 1.07× at this seed (the peck that goes in presses further);
+    // without the rests the prediction allowed 0.91 s a peck, 1.65×.
+    let found = record.found_at_offset_m.expect("found at a peck");
+    let taken = pecks
+        .points_m
+        .iter()
+        .position(|p| *p == found)
+        .expect("a planned peck");
+    let per_peck =
+        record.predicted_expected_time_s.expect("a prediction") / (pecks.expected_count - 1.0);
+    let took = record.search_time_s.expect("timed") / (taken as f64 * per_peck);
+    assert!(
+        taken >= 1 && (0.95..1.15).contains(&took),
+        "peck {taken}: {took:.3}×"
+    );
     let truth = |i: usize| {
         trace.steps[i].parts["mid"]
             .truth

@@ -153,10 +153,20 @@ pub struct RobotDescription {
     /// executor's chains (grasp, insert, release) allow it.
     #[serde(default = "default_repeatability")]
     pub repeatability_m: f64,
+    /// How long the arm rests around a motion (s): before each motion, while
+    /// the force sensor is tared at rest, and again after each free move,
+    /// while the arm settles on its target. A search's predicted time counts
+    /// it; a simulated cell rests this long (to its step).
+    #[serde(default = "default_settle")]
+    pub settle_s: f64,
 }
 
 fn default_repeatability() -> f64 {
     1e-5
+}
+
+fn default_settle() -> f64 {
+    0.1
 }
 
 /// The table the parts stand on: a level plane at `height_m` in the base,
@@ -607,6 +617,7 @@ fn default_robot() -> RobotDescription {
         position_sigma_m: 0.3e-3,
         orientation_sigma_rad: 0.0,
         repeatability_m: default_repeatability(),
+        settle_s: default_settle(),
     }
 }
 
@@ -791,6 +802,7 @@ impl CellDescription {
             )));
         }
         non_negative("robot.position_sigma_m", self.robot.position_sigma_m)?;
+        non_negative("robot.settle_s", self.robot.settle_s)?;
         non_negative(
             "robot.orientation_sigma_rad",
             self.robot.orientation_sigma_rad,
@@ -993,5 +1005,26 @@ mod tests {
     fn a_typo_in_a_key_is_an_error_not_a_default() {
         let text = "name = \"c\"\n[gripper]\nmax_openning_m = 0.05\n";
         assert!(CellDescription::from_toml(text, "c.toml").is_err());
+    }
+
+    #[test]
+    fn the_arm_rests_a_tenth_of_a_second_unless_told_and_never_less_than_zero() {
+        // The built-in description, its own rest line taken out.
+        let builtin = include_str!("../../tasks/cells/builtin.toml");
+        let rest = |line: &str| {
+            let text: String = builtin
+                .lines()
+                .filter(|l| !l.starts_with("settle_s"))
+                .map(|l| match l {
+                    "[robot]" => format!("[robot]\n{line}"),
+                    _ => format!("{l}\n"),
+                })
+                .collect();
+            CellDescription::from_toml(&text, "c.toml").map(|c| c.robot.settle_s)
+        };
+        assert_eq!(rest("").expect("valid"), 0.1);
+        assert_eq!(rest("settle_s = 0.02\n").expect("valid"), 0.02);
+        let error = rest("settle_s = -0.1\n").expect_err("refused");
+        assert!(error.to_string().contains("robot.settle_s"), "{error}");
     }
 }

@@ -17,6 +17,9 @@
 //!   (the motors' law applied to the hand's displacement), tared at the start
 //!   of each contact motion, plus its noise; the torque from the impulses
 //!   of the joint's locked rotations (half of them: see `wrist_torque`);
+//! - the arm rests the description's `robot.settle_s` before each motion
+//!   (the tare) and after each free move, as the searches' predicted times
+//!   count;
 //! - the camera reports pose estimates drawn from the covariance it reports
 //!   (in the camera frame: depth worse than lateral), and the camera's true
 //!   pose differs from the described one by a draw from the described
@@ -216,11 +219,17 @@ impl SimCell {
         Ok(())
     }
 
+    /// The steps of one rest (the description's `robot.settle_s`).
+    fn settle_steps(&self) -> usize {
+        (self.description.robot.settle_s / self.dt()).round() as usize
+    }
+
     /// Zeroes the force sensor at rest.
     fn tare_sensor(&mut self) -> Result<(), CellError> {
+        let steps = self.settle_steps();
         let world = self.world()?;
         let wrist = world.wrist_pose();
-        for _ in 0..50 {
+        for _ in 0..steps {
             world.set_wrist_target(&wrist);
             world.step();
         }
@@ -579,7 +588,7 @@ impl Cell for SimCell {
             self.step_to(&target)?;
             self.cancelled(cancel)?;
         }
-        for _ in 0..50 {
+        for _ in 0..self.settle_steps() {
             self.step_to(base_from_tool)?;
         }
         Ok(())

@@ -3,7 +3,7 @@
 //! description), the second pin's plan, the region and the pattern, and the
 //! trace's record of them. The planning itself is `plan::insert`'s.
 
-use super::{APPROACH_GAP, APPROACH_SPEED, MAX_PECKS, OFFSET_SAMPLES, PECK_LIFT, Setup};
+use super::{APPROACH_GAP, APPROACH_SPEED, MAX_PECKS, OFFSET_SAMPLES, PECK_LIFT, Setup, TURN_LIFT};
 use crate::check::{Insert, Spiral};
 use crate::exec::store::jointly_with_camera;
 use crate::exec::{Context, ExecError, Step};
@@ -127,7 +127,8 @@ pub(super) fn plan(
         second_reach: (2.0 * s.clearance - w / 2.0).max(w / 2.0),
     };
     if plan.turns.turns.len() > 1 {
-        rotation_search_times(insert, &plan, &coverage, out);
+        let settle = ctx.description.robot.settle_s;
+        rotation_search_times(insert, &plan, &coverage, settle, out);
     }
     Ok(Ok(plan))
 }
@@ -398,11 +399,13 @@ fn pecked(
         MAX_PECKS,
     );
     // Each peck after the first: the lift and the step as minimum-jerk
-    // moves (1.875 × distance / peak speed), the press down at speed; the
-    // cell's own settling between moves is not counted.
+    // moves (1.875 × distance / peak speed), the press down at speed, and
+    // the arm's rests: before each of the three motions and after each of
+    // the two free moves.
     let count = pecks.expected_count();
     let step = pecks.travel() / (pecks.points.len().max(2) - 1) as f64;
-    let per_peck = (1.875 * (PECK_LIFT + step) + PECK_LIFT) / APPROACH_SPEED;
+    let per_peck = (1.875 * (PECK_LIFT + step) + PECK_LIFT) / APPROACH_SPEED
+        + 5.0 * ctx.description.robot.settle_s;
     let predicted = (count - 1.0).max(0.0) * per_peck;
     out.log.approximations.push(format!(
         "{target}: free on {}'s pin: searched by {} pecks (lift {:.1} mm, step, press along the axis), not by sliding across it, which drags it",
@@ -421,6 +424,18 @@ fn pecked(
     Some(pecks)
 }
 
+/// The time from one turn's pass to the next's first contact, as
+/// `search_passes` moves: up off the pins by the lift, turned, down to the
+/// approach's start and the approach's gap down to contact, at the
+/// approach's speed (the free moves minimum-jerk, 1.875 × distance / peak
+/// speed), with the arm's `settle` (s) before each of the five motions and
+/// after each of the three free moves. The turn itself (hundredths of a
+/// second) is not counted.
+fn reposition_time(gap: f64, settle: f64) -> f64 {
+    let lift = gap.max(TURN_LIFT);
+    (1.875 * (lift + (lift - gap)) + gap) / APPROACH_SPEED + 8.0 * settle
+}
+
 /// A rotation search's predicted time (the expected passes before the turn
 /// that catches, each with a lift-off and an approach) and its joint lower
 /// bound over (offset, turn); the log says when every turn's pattern
@@ -429,13 +444,14 @@ fn rotation_search_times(
     insert: &Insert,
     plan: &Plan,
     coverage: &Coverage,
+    settle: f64,
     out: &mut Step<InsertRecord>,
 ) {
     let options = &insert.search;
     let speed = options.speed;
     let turns = &plan.turns;
     let extra = turns.expected_extra_passes(plan.second_reach);
-    let reposition = 2.0 * plan.gap / APPROACH_SPEED;
+    let reposition = reposition_time(plan.gap, settle);
     let record = &mut out.record;
     record.predicted_expected_time_s =
         Some((coverage.expected_length + extra * coverage.length) / speed + extra * reposition);
