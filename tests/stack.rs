@@ -110,21 +110,26 @@ fn a_free_target_is_pecked_not_dragged() {
     let record = trace.steps[at].details.insert().expect("an insertion");
     let pecks = record.pecks.as_ref().expect("pecked");
     assert!(pecks.count > 1 && pecks.covered_mass > 0.95, "{pecks:?}");
-    // A peck takes what the prediction allows one: the lift and the step
-    // as minimum-jerk moves, the press, and the arm's rests around them.
-    // Measured 1.07× at this seed (the peck that goes in presses further);
-    // without the rests the prediction allowed 0.91 s a peck, 1.65×.
+    // The pecks took what the prediction's model of a peck allows them
+    // (`insert/plan.rs`): the lift (0.5 mm) and the step as minimum-jerk
+    // moves at the approach's 5 mm/s, the press, the arm's five rests of
+    // the cell's 0.1 s, and 2 mm more of press for the peck that goes in.
+    // Measured 1.02× at this seed; without the rests and the last press it
+    // allowed 0.58 s for this peck, 2.6×.
     let found = record.found_at_offset_m.expect("found at a peck");
     let taken = pecks
         .points_m
         .iter()
         .position(|p| *p == found)
         .expect("a planned peck");
-    let per_peck =
-        record.predicted_expected_time_s.expect("a prediction") / (pecks.expected_count - 1.0);
-    let took = record.search_time_s.expect("timed") / (taken as f64 * per_peck);
+    let cost = |p: &[[f64; 2]]| {
+        let step = (p[1][0] - p[0][0]).hypot(p[1][1] - p[0][1]);
+        (1.875 * (0.5e-3 + step) + 0.5e-3) / 5e-3 + 5.0 * 0.1
+    };
+    let model = pecks.points_m[..=taken].windows(2).map(cost).sum::<f64>() + 2e-3 / 5e-3;
+    let took = record.search_time_s.expect("timed") / model;
     assert!(
-        taken >= 1 && (0.95..1.15).contains(&took),
+        taken >= 1 && (0.95..1.1).contains(&took),
         "peck {taken}: {took:.3}×"
     );
     let truth = |i: usize| {

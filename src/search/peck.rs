@@ -135,6 +135,21 @@ impl Pecks {
     pub fn travel(&self) -> f64 {
         self.points.windows(2).map(|p| (p[1] - p[0]).norm()).sum()
     }
+
+    /// The expected cost of the pecks after the first, `cost(step)` each
+    /// for the lateral step (m) from the peck before: peck `k` is made when
+    /// none of the `k` before it caught, so its cost counts with that
+    /// chance, `1 − Σ_{j<k} masses[j]`. With a cost of 1 it is
+    /// [`expected_count`](Pecks::expected_count) less the first.
+    pub fn expected_cost(&self, cost: impl Fn(f64) -> f64) -> f64 {
+        let mut missed = 1.0;
+        let mut total = 0.0;
+        for (k, pair) in self.points.windows(2).enumerate() {
+            missed = (missed - self.masses[k]).max(0.0);
+            total += missed * cost((pair[1] - pair[0]).norm());
+        }
+        total
+    }
 }
 
 /// The hexagonal lattice whose Voronoi cells have circumradius `reach`.
@@ -258,6 +273,40 @@ mod tests {
         assert!(
             (mean - predicted).abs() < 0.05 * predicted,
             "Monte Carlo {mean:.2}, predicted {predicted:.2}"
+        );
+        assert!((pecks.expected_cost(|_| 1.0) - (predicted - 1.0)).abs() < 1e-9);
+    }
+
+    #[test]
+    fn the_expected_cost_is_the_mean_of_the_steps_taken() {
+        // Each fresh draw pays for every step up to the peck that catches
+        // it (all of them when none does); a cost that grows with the step
+        // tells a step-by-step expectation from a mean step's.
+        let reach = 4.5e-4;
+        let pecks = Pecks::plan(&gaussian(20_000, 2e-3, 6e-4, 8), reach, 0.99, 1000);
+        let cost = |step: f64| 0.1 + step * 1e3;
+        let steps: Vec<f64> = pecks
+            .points
+            .windows(2)
+            .map(|p| cost((p[1] - p[0]).norm()))
+            .collect();
+        let fresh = gaussian(20_000, 2e-3, 6e-4, 9);
+        let mean = fresh
+            .iter()
+            .map(|q| {
+                let taken = pecks
+                    .points
+                    .iter()
+                    .position(|p| (p - q).norm() <= reach)
+                    .unwrap_or(pecks.points.len() - 1);
+                steps[..taken].iter().sum::<f64>()
+            })
+            .sum::<f64>()
+            / fresh.len() as f64;
+        let predicted = pecks.expected_cost(cost);
+        assert!(
+            (mean - predicted).abs() < 0.05 * predicted,
+            "Monte Carlo {mean:.3}, predicted {predicted:.3}"
         );
     }
 

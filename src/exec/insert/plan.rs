@@ -3,7 +3,10 @@
 //! description), the second pin's plan, the region and the pattern, and the
 //! trace's record of them. The planning itself is `plan::insert`'s.
 
-use super::{APPROACH_GAP, APPROACH_SPEED, MAX_PECKS, OFFSET_SAMPLES, PECK_LIFT, Setup, TURN_LIFT};
+use super::{
+    APPROACH_GAP, APPROACH_SPEED, DEPTH_DROP, MAX_PECKS, OFFSET_SAMPLES, PECK_LIFT, Setup,
+    TURN_LIFT,
+};
 use crate::check::{Insert, Spiral};
 use crate::exec::store::jointly_with_camera;
 use crate::exec::{Context, ExecError, Step};
@@ -398,15 +401,17 @@ fn pecked(
         coverage.covered_mass,
         MAX_PECKS,
     );
-    // Each peck after the first: the lift and the step as minimum-jerk
+    // Each peck after the first: the lift and its own step as minimum-jerk
     // moves (1.875 × distance / peak speed), the press down at speed, and
     // the arm's rests: before each of the three motions and after each of
-    // the two free moves.
+    // the two free moves. The peck that goes in presses on through the
+    // press's whole travel, 2 × DEPTH_DROP further.
     let count = pecks.expected_count();
-    let step = pecks.travel() / (pecks.points.len().max(2) - 1) as f64;
-    let per_peck = (1.875 * (PECK_LIFT + step) + PECK_LIFT) / APPROACH_SPEED
-        + 5.0 * ctx.description.robot.settle_s;
-    let predicted = (count - 1.0).max(0.0) * per_peck;
+    let settle = ctx.description.robot.settle_s;
+    let caught_later = pecks.covered_mass() - pecks.masses[0];
+    let predicted = pecks.expected_cost(|step| {
+        (1.875 * (PECK_LIFT + step) + PECK_LIFT) / APPROACH_SPEED + 5.0 * settle
+    }) + caught_later.max(0.0) * 2.0 * DEPTH_DROP / APPROACH_SPEED;
     out.log.approximations.push(format!(
         "{target}: free on {}'s pin: searched by {} pecks (lift {:.1} mm, step, press along the axis), not by sliding across it, which drags it",
         seat.target,
