@@ -27,7 +27,32 @@ FURTHER = 2e-3
 
 
 def peck_cost(step, settle):
+    """One peck after the first, its lateral step `step` (m) from the last."""
     return (1.875 * (LIFT + step) + LIFT) / SPEED + 5.0 * settle
+
+
+def model_cost(points, taken, settle):
+    """The model's time for the pecks up to `points[taken]`, the one that went in."""
+    steps = zip(points[:taken], points[1 : taken + 1])
+    return sum(peck_cost(math.hypot(b[0] - a[0], b[1] - a[1]), settle) for a, b in steps) + FURTHER / SPEED
+
+
+def pecked(trace, settle):
+    """A trace's pecked insertions: `(taken, took, model)` for each that went
+    in at a later peck, `None` for each that went in at the first contact."""
+    rows = []
+    for step in trace["steps"]:
+        d = step.get("details") or {}
+        if d.get("kind") != "insert" or not d.get("pecks") or d.get("search_time_s") is None:
+            continue
+        found = d.get("found_at_offset_m")
+        if found is None:
+            rows.append(None)
+            continue
+        points = d["pecks"]["points_m"]
+        taken = points.index(found)
+        rows.append((taken, d["search_time_s"], model_cost(points, taken, settle)))
+    return rows
 
 
 def main():
@@ -40,21 +65,11 @@ def main():
     for path in sorted(glob.glob(os.path.join(args.folder, "*.json"))):
         with open(path) as f:
             trace = json.load(f)
-        for step in trace["steps"]:
-            d = step.get("details") or {}
-            if d.get("kind") != "insert" or not d.get("pecks"):
-                continue
-            found = d.get("found_at_offset_m")
-            if found is None:
-                first += d.get("search_time_s") is not None
-                continue
-            points = d["pecks"]["points_m"]
-            taken = points.index(found)
-            model = sum(
-                peck_cost(math.hypot(b[0] - a[0], b[1] - a[1]), args.settle)
-                for a, b in zip(points[:taken], points[1 : taken + 1])
-            ) + FURTHER / SPEED
-            by_peck.setdefault(taken, []).append((d["search_time_s"], model))
+        for row in pecked(trace, args.settle):
+            if row is None:
+                first += 1
+            else:
+                by_peck.setdefault(row[0], []).append(row[1:])
     print(f"in at the first contact: {first}")
     every = []
     for taken in sorted(by_peck):
