@@ -12,7 +12,7 @@
 //! clearance, 99 of 100 succeeding), and pecks are planned for either
 //! belief, so the predicted times compared are the pecks'. In the long
 //! run (100 seeds, below): region 1.36 against 3.16 mm² (2.33×), the
-//! pecks' predicted time 0.86 against 5.19 s (6.02×), the top offset's
+//! pecks' predicted time 1.41 against 6.09 s (4.32×), the top offset's
 //! NEES 1.76 for 2, and 100 of 100 succeed.
 //!
 //! Seeds: 4 in the debug default suite, 20 in release;
