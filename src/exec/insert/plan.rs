@@ -122,12 +122,15 @@ pub(super) fn plan(
         // How far off its mate the second feature may be at a turn and
         // still go in: the first may sit anywhere within the clearance c of
         // its own mate, so both go in where two discs of radius c, `m`
-        // apart, overlap. Taken as caught while that lens's narrowest
-        // width, 2c − m, is at least half the pattern's spacing (in the
-        // sim, at c = w = 0.5 mm: arcs of 0.61 and 0.67 mm went in at the
-        // first turn, one of 0.89 mm did not;
-        // `tasks/double_pin_rotation.task`, 40 seeds).
-        second_reach: (2.0 * s.clearance - w / 2.0).max(w / 2.0),
+        // apart, overlap, which they do while m ≤ 2c (the press finds the
+        // lens: with the first in, the part slides within its clearance).
+        // In the sim, at c = 0.5 mm, over seeds 0–249 of
+        // `tasks/double_pin_rotation.task`: the 246 that went in at the
+        // first turn were up to 0.976 mm off there, the 4 that did not
+        // 1.043 mm and more. It was 2c − w/2, which predicted a further
+        // turn in one run of eight. Never below half the turns' arc, w/2,
+        // for the turns to cover every ψ between them.
+        second_reach: (2.0 * s.clearance).max(w / 2.0),
     };
     if plan.turns.turns.len() > 1 {
         let settle = ctx.description.robot.settle_s;
