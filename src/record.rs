@@ -465,7 +465,9 @@ pub struct InsertRecord {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub lower_bound_offset_s: Option<f64>,
     /// With a rotation search, the lower bound on any search of the joint
-    /// belief of (offset, turn) (s): the 3-D bound.
+    /// belief of (offset, turn) (s): the larger of the 3-D bound, a turn
+    /// catching the second feature within the plan's reach either side,
+    /// and the offset's own.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub lower_bound_offset_turn_s: Option<f64>,
     /// The effective capture width (m).

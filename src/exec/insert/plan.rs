@@ -445,8 +445,8 @@ fn reposition_time(gap: f64, settle: f64) -> f64 {
 }
 
 /// A rotation search's predicted time (the expected passes before the turn
-/// that catches, each with a lift-off and an approach) and its joint lower
-/// bound over (offset, turn); the log says when every turn's pattern
+/// that catches, each with a lift-off and an approach) and its lower bound
+/// over (offset, turn); the log says when every turn's pattern
 /// outlasts the timeout.
 fn rotation_search_times(
     insert: &Insert,
@@ -463,13 +463,19 @@ fn rotation_search_times(
     let record = &mut out.record;
     record.predicted_expected_time_s =
         Some((coverage.expected_length + extra * coverage.length) / speed + extra * reposition);
-    record.lower_bound_offset_turn_s = Some(
-        turns.lower_bound_length(
-            &plan.draws.offsets,
-            plan.capture,
-            plan.capture / turns.spacing,
-        ) / speed,
+    // A pass at a turn catches the offsets within the capture's strip and
+    // the turns that leave the second feature within `second_reach` of its
+    // mate, 2 × second_reach of arc; the offset's own bound holds for any
+    // search of the pair too, and is the larger when the turn's catch
+    // exceeds its belief (the sim's pins catch 2 mm of arc, the turn's σ
+    // is 0.5 mm of it on `tasks/double_pin_rotation.task`).
+    let joint = turns.lower_bound_length(
+        &plan.draws.offsets,
+        plan.capture,
+        2.0 * plan.second_reach / turns.spacing,
     );
+    record.lower_bound_offset_turn_s =
+        Some((joint / speed).max(record.lower_bound_offset_s.unwrap_or(0.0)));
     if let Some(search) = record
         .second_pin
         .as_mut()
