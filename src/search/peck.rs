@@ -131,11 +131,6 @@ impl Pecks {
         caught + (1.0 - self.covered_mass()).max(0.0) * self.points.len() as f64
     }
 
-    /// The lateral distance from each peck to the next, summed (m).
-    pub fn travel(&self) -> f64 {
-        self.points.windows(2).map(|p| (p[1] - p[0]).norm()).sum()
-    }
-
     /// The expected cost of the pecks after the first, `cost(step)` each
     /// for the lateral step (m) from the peck before: peck `k` is made when
     /// none of the `k` before it caught, so its cost counts with that
