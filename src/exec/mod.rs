@@ -248,9 +248,25 @@ pub(crate) struct Context<'a> {
     /// Camera poses calibrated during the run, which replace the
     /// description's.
     pub calibrated: std::collections::BTreeMap<String, CorrelatedPose>,
+    /// Streams handed out by [`Context::side_rng`] so far.
+    side_streams: u64,
 }
 
 impl Context<'_> {
+    /// A generator of its own, seeded from the run's seed and how many
+    /// were handed out before, for draws a step adds to a belief that no
+    /// other draw depends on: drawing them from `rng` would shift every
+    /// later draw of the run.
+    pub fn side_rng(&mut self) -> StdRng {
+        self.side_streams += 1;
+        StdRng::seed_from_u64(
+            self.config
+                .seed
+                .wrapping_mul(0xD1B5_4A32_D192_ED03)
+                .wrapping_add(self.side_streams.wrapping_mul(0x9E37_79B9_7F4A_7C15)),
+        )
+    }
+
     /// Calls the cell with the run's cancel token, timing the call so that
     /// compute time excludes it. Once the token is cancelled no call
     /// reaches the cell.
@@ -444,6 +460,7 @@ pub fn execute(
         cell,
         cell_wall: 0.0,
         calibrated: Default::default(),
+        side_streams: 0,
     };
     let relative_pairs = relative::pairs(task);
     let parts = ctx.geometry.clone();

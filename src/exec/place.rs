@@ -260,10 +260,23 @@ pub(super) fn place(
                 plane.sigma_height * 1e3,
                 plane.sigma_tilt.to_degrees()
             ));
+            // On the table it was grasped off, each particle with the
+            // table's draw it keeps, when it keeps one.
+            let kept_tables = match &link {
+                Some(CameraLink::Drawn {
+                    tables: Some(tables),
+                    ..
+                }) if tables.len() == in_base.len() => Some(tables),
+                _ => None,
+            };
             let poses = in_base
                 .poses()
                 .iter()
-                .map(|p| rest.condition_draw(p, &mut ctx.rng))
+                .enumerate()
+                .map(|(k, p)| match kept_tables {
+                    Some(tables) => rest.condition_on_table(p, &tables[k]),
+                    None => rest.condition_draw(p, &mut ctx.rng),
+                })
                 .collect();
             Representation::Particles(
                 Particles::from_log_weights(poses, weights).map_err(|e| internal(e.to_string()))?,

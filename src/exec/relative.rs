@@ -1,14 +1,16 @@
 //! Relative beliefs, for `expect A relative to B after STEP: …`: the
 //! belief about `A`'s pose in `B`'s frame after a step, drawn jointly from
 //! the store wherever the two share an error (a camera both were located
-//! through, the arm's error for the held one) and recorded in the trace on
+//! through, the table both stood on, the arm's error for the held one) and
+//! recorded in the trace on
 //! `B`'s axes, with its NEES against the cell's truth when it knows it.
 
-use super::store::{CameraLink, Frame, PartBelief, Representation, jointly_with_camera};
+use super::store::{
+    CameraDraws, CameraLink, Frame, PartBelief, Representation, jointly_with_camera, table_draws,
+};
 use super::trace::{RelativeRecord, SigmaRecord};
 use super::{Context, Stop};
 use crate::belief::Particles;
-use crate::estimate::surface::TableDraw;
 use crate::record::PoseRecord;
 use nalgebra::Isometry3;
 use rand::SeedableRng;
@@ -45,8 +47,9 @@ type Joint = (Vec<Isometry3<f64>>, Vec<Isometry3<f64>>, String);
 /// Draws of one part in the base, with how they were made.
 struct InBase {
     poses: Vec<Isometry3<f64>>,
-    /// The camera draws they were made with, when kept.
-    cameras: Option<(String, Vec<Isometry3<f64>>)>,
+    /// The camera draws they were made with, when kept, and the table's
+    /// when kept too.
+    cameras: Option<CameraDraws>,
 }
 
 /// The records of every asked pair whose two parts have beliefs after the
@@ -184,9 +187,22 @@ fn joint(
     let (first, second) = if swap { (b, a) } else { (a, b) };
     let drawn = in_base(ctx, first, tool, rng);
     let joint_second = match &drawn.cameras {
-        Some((camera, cameras)) if !ctx.config.independent => {
-            jointly_with_camera(second, camera, cameras, None, rng)
-                .map(|poses| (poses, format!("jointly through `{camera}`")))
+        Some(CameraDraws {
+            camera,
+            base_from_camera,
+            tables,
+        }) if !ctx.config.independent => {
+            jointly_with_camera(second, camera, base_from_camera, tables.as_deref(), rng).map(
+                |poses| {
+                    let how = match tables {
+                        Some(_) if stands_on_table(second) || keeps_tables(second) => {
+                            format!("jointly through `{camera}` and the table")
+                        }
+                        _ => format!("jointly through `{camera}`"),
+                    };
+                    (poses, how)
+                },
+            )
         }
         _ => None,
     };
@@ -196,7 +212,7 @@ fn joint(
             Some(camera) if !ctx.config.independent => match ctx.camera_full(&camera) {
                 Ok(pose) => {
                     let cameras = pose.sample(n, rng);
-                    let tables = table_draws(ctx, n, rng);
+                    let tables = table_draws(ctx.description.table.as_ref(), n, rng);
                     let on_table =
                         tables.is_some() && stands_on_table(first) && stands_on_table(second);
                     let through = |part, rng: &mut StdRng| {
@@ -244,6 +260,7 @@ fn aligned(
         Some(CameraLink::Drawn {
             camera,
             base_from_camera: ca,
+            ..
         }),
         Some(CameraLink::Drawn {
             base_from_camera: cb,
@@ -300,17 +317,6 @@ fn independent(
     (first, second, "independently".to_string())
 }
 
-/// `n` draws of the table's error, when the cell states the table.
-fn table_draws(ctx: &Context<'_>, n: usize, rng: &mut StdRng) -> Option<Vec<TableDraw>> {
-    let table = ctx.description.table.as_ref()?;
-    let centre = nalgebra::Vector3::new(table.centre_xy_m[0], table.centre_xy_m[1], table.height_m);
-    Some(
-        (0..n)
-            .map(|_| TableDraw::sample(centre, table.sigma_height_m, table.sigma_tilt_rad, rng))
-            .collect(),
-    )
-}
-
 /// Whether a belief is a part located standing on the table.
 fn stands_on_table(belief: &PartBelief) -> bool {
     matches!(
@@ -319,6 +325,17 @@ fn stands_on_table(belief: &PartBelief) -> bool {
             Representation::Gaussian(_),
             Some(CameraLink::Located { rest: Some(_), .. })
         )
+    )
+}
+
+/// Whether a belief's particles keep the table draws they were drawn with.
+fn keeps_tables(belief: &PartBelief) -> bool {
+    matches!(
+        belief.link,
+        Some(CameraLink::Drawn {
+            tables: Some(_),
+            ..
+        })
     )
 }
 
@@ -342,7 +359,7 @@ fn in_base(
 ) -> InBase {
     let n = RELATIVE_DRAWS;
     let draws = belief.draws(n, rng);
-    let cameras = draws.cameras.map(|c| (c.camera, c.base_from_camera));
+    let cameras = draws.cameras;
     let poses = match (belief.frame, tool) {
         (Frame::Gripper, Some(tool)) => {
             let robot = &ctx.description.robot;

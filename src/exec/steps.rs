@@ -275,10 +275,23 @@ fn resting(
 /// jaws by some 15 mm × the tilt. 1 mrad is between the two (issue #19).
 const SQUEEZE_TILT_SIGMA_RAD: f64 = 1.0e-3;
 
-/// The squeeze's tilt added to each held particle.
-fn with_squeeze_tilt(
+/// σ of where a held part sits along the pads (the gripper's z, m) once
+/// the squeeze has settled and the arm moves it, against where the hand
+/// stood at the squeeze: the pads give and the part creeps in the grip,
+/// which the planar squeeze does not model. Over seeds 0–99 of
+/// `tasks/stack.task`, the middle part held against the top one on the
+/// same table (their relative height, in which the table's error
+/// cancels): −14.5 µm on average with 15.2 µm about it, 21 µm RMS. Zero-
+/// mean here, as the tilt above.
+const SQUEEZE_SLIP_SIGMA_M: f64 = 21e-6;
+
+/// The squeeze's tilt ([`SQUEEZE_TILT_SIGMA_RAD`], from `rng`) and its
+/// slip along the pads ([`SQUEEZE_SLIP_SIGMA_M`], from `slip`) added to
+/// each held particle.
+fn with_squeeze_residuals(
     particles: Particles,
     rng: &mut rand::rngs::StdRng,
+    slip: &mut rand::rngs::StdRng,
 ) -> Result<Particles, crate::belief::BeliefError> {
     use rand_distr::{Distribution, StandardNormal};
     let poses = particles
@@ -289,7 +302,13 @@ fn with_squeeze_tilt(
             let tilt = nalgebra::UnitQuaternion::from_scaled_axis(
                 Vector3::y() * (angle * SQUEEZE_TILT_SIGMA_RAD),
             );
-            Isometry3::from_parts(p.translation, tilt * p.rotation)
+            let along: f64 = StandardNormal.sample(slip);
+            Isometry3::from_parts(
+                nalgebra::Translation3::from(
+                    p.translation.vector + Vector3::z() * (along * SQUEEZE_SLIP_SIGMA_M),
+                ),
+                tilt * p.rotation,
+            )
         })
         .collect();
     Particles::from_log_weights(poses, particles.weights().log_values().to_vec())
@@ -467,11 +486,17 @@ pub(super) fn support_draws(
     if let Some(CameraLink::Drawn {
         camera,
         base_from_camera,
+        tables,
     }) = link
         && base_from_camera.len() == n
         && !ctx.config.independent
-        && let Some(draws) =
-            jointly_with_camera(support, camera, base_from_camera, None, &mut ctx.rng)
+        && let Some(draws) = jointly_with_camera(
+            support,
+            camera,
+            base_from_camera,
+            tables.as_deref().filter(|t| t.len() == n),
+            &mut ctx.rng,
+        )
     {
         return (draws, SupportSource::SharedCamera);
     }
@@ -817,17 +842,28 @@ pub(super) fn squeeze(
     let (in_base, camera_draws) = match located_by {
         Some((camera, camera_from_part, rest)) => {
             let cameras = ctx.camera_full(&camera)?.sample(particles, &mut ctx.rng);
-            let poses = through_camera(
+            // Standing on the table, each particle keeps the table's
+            // error it was drawn with, as it keeps the camera's.
+            let (poses, tables) = through_camera(
                 &cameras,
                 None,
+                ctx.description.table.as_ref(),
                 &camera_from_part,
                 rest.as_deref(),
                 &mut ctx.rng,
             );
             log.conversions.push(format!(
-                "{name}: Gaussian -> {particles} particles, drawn through `{camera}` (its pose error kept per particle)"
+                "{name}: Gaussian -> {particles} particles, drawn through `{camera}` (its pose error kept per particle{})",
+                if tables.is_some() { ", and the table's" } else { "" }
             ));
-            (Particles::uniform(poses), Some((camera, cameras)))
+            (
+                Particles::uniform(poses),
+                Some(CameraLink::Drawn {
+                    camera,
+                    base_from_camera: cameras,
+                    tables,
+                }),
+            )
         }
         None => {
             // Particles drawn through a camera (a released or placed part)
@@ -838,13 +874,12 @@ pub(super) fn squeeze(
                 .and_then(|b| match (&b.representation, &b.link) {
                     (
                         Representation::Particles(p),
-                        Some(CameraLink::Drawn {
-                            camera,
-                            base_from_camera,
-                        }),
-                    ) if base_from_camera.len() == p.len() => {
-                        Some((camera.clone(), base_from_camera.clone()))
-                    }
+                        Some(
+                            link @ CameraLink::Drawn {
+                                base_from_camera, ..
+                            },
+                        ),
+                    ) if base_from_camera.len() == p.len() => Some(link.clone()),
                     _ => None,
                 });
             // A part the arm set down keeps the arm's error it was set
@@ -946,10 +981,7 @@ pub(super) fn squeeze(
                 missed,
             });
             record.log_evidence = Some(posterior.log_evidence);
-            let link = camera_draws.map(|(camera, cameras)| CameraLink::Drawn {
-                camera,
-                base_from_camera: posterior.ancestors.iter().map(|&i| cameras[i]).collect(),
-            });
+            let link = camera_draws.map(|link| link.picked(&posterior.ancestors));
             let robot = Some(posterior.ancestors.iter().map(|&i| errors[i]).collect());
             let particles = match footprint {
                 None => posterior.particles,
@@ -963,7 +995,8 @@ pub(super) fn squeeze(
                     .map_err(|e| ExecError::Internal(e.to_string()))?
                 }
             };
-            let particles = with_squeeze_tilt(particles, &mut ctx.rng)
+            let mut slip = ctx.side_rng();
+            let particles = with_squeeze_residuals(particles, &mut ctx.rng, &mut slip)
                 .map_err(|e| ExecError::Internal(e.to_string()))?;
             ctx.store.set(
                 &name,
@@ -1041,6 +1074,7 @@ mod tests {
             cell,
             cell_wall: 0.0,
             calibrated: Default::default(),
+            side_streams: 0,
         };
         body(&mut ctx)
     }
@@ -1086,6 +1120,7 @@ mod tests {
         let drawn = CameraLink::Drawn {
             camera: "camera".into(),
             base_from_camera: cameras.clone(),
+            tables: None,
         };
         let own: Vec<Isometry3<f64>> = (0..n)
             .map(|i| Isometry3::translation(0.0, i as f64, 0.0))
@@ -1337,6 +1372,7 @@ mod tests {
             cell,
             cell_wall: 0.0,
             calibrated: Default::default(),
+            side_streams: 0,
         };
         let result = finish(&mut ctx, StepDetails::Grasp, |ctx, out| {
             grasp(ctx, 0, 2000, 30.0, 0.5e-3, out)

@@ -53,7 +53,35 @@ pub enum CameraLink {
         camera: String,
         /// The camera pose of each particle.
         base_from_camera: Vec<nalgebra::Isometry3<f64>>,
+        /// The table's error each particle was drawn with, when it was
+        /// drawn standing on the table (conditioned on it, one draw per
+        /// particle): parts drawn with the same table draws share the
+        /// height and tilts they take from the table, and a part held since
+        /// keeps that share in the hand.
+        tables: Option<Vec<TableDraw>>,
     },
+}
+
+impl CameraLink {
+    /// The link of particles resampled by index (`picks[k]` the particle
+    /// the `k`-th new one comes from): a located link is unchanged, drawn
+    /// ones keep each picked particle's draws.
+    pub fn picked(&self, picks: &[usize]) -> CameraLink {
+        match self {
+            CameraLink::Located { .. } => self.clone(),
+            CameraLink::Drawn {
+                camera,
+                base_from_camera,
+                tables,
+            } => CameraLink::Drawn {
+                camera: camera.clone(),
+                base_from_camera: picks.iter().map(|&i| base_from_camera[i]).collect(),
+                tables: tables
+                    .as_ref()
+                    .map(|t| picks.iter().map(|&i| t[i]).collect()),
+            },
+        }
+    }
 }
 
 /// One part's belief.
@@ -158,9 +186,14 @@ impl PartBelief {
                     Some(CameraLink::Drawn {
                         camera,
                         base_from_camera,
+                        tables,
                     }) if base_from_camera.len() == p.len() => Some(CameraDraws {
                         camera: camera.clone(),
                         base_from_camera: picks.iter().map(|&i| base_from_camera[i]).collect(),
+                        tables: tables
+                            .as_ref()
+                            .filter(|t| t.len() == p.len())
+                            .map(|t| picks.iter().map(|&i| t[i]).collect()),
                     }),
                     _ => None,
                 };
@@ -187,6 +220,29 @@ pub struct CameraDraws {
     pub camera: String,
     /// One pose per draw.
     pub base_from_camera: Vec<Isometry3<f64>>,
+    /// The table's error of each, when the belief keeps it.
+    pub tables: Option<Vec<TableDraw>>,
+}
+
+/// One draw of the table's error, as the cell states the table.
+pub fn table_draw(
+    table: &crate::cell::description::TableDescription,
+    rng: &mut StdRng,
+) -> TableDraw {
+    let centre = nalgebra::Vector3::new(table.centre_xy_m[0], table.centre_xy_m[1], table.height_m);
+    TableDraw::sample(centre, table.sigma_height_m, table.sigma_tilt_rad, rng)
+}
+
+/// `n` draws of the table's error, when the cell states the table: one
+/// per joint draw of the parts that stand on it, or stood on it when they
+/// were grasped.
+pub fn table_draws(
+    table: Option<&crate::cell::description::TableDescription>,
+    n: usize,
+    rng: &mut StdRng,
+) -> Option<Vec<TableDraw>> {
+    let table = table?;
+    Some((0..n).map(|_| table_draw(table, rng)).collect())
 }
 
 /// The one way to draw a part jointly with others through a shared camera:
@@ -194,30 +250,46 @@ pub struct CameraDraws {
 /// estimate of the part, composed (`base_from_camera ∘ camera_from_part`),
 /// then conditioned on the table when the part rests on it (`rest`), each
 /// draw with the given draw of the table's error (`tables`, one per camera
-/// draw) or, without them, a fresh one. Parts drawn with the same camera
-/// draws share the camera's pose error; with the same table draws, the
-/// table's as well.
+/// draw) or, without them, a fresh one: of the whole table when the cell
+/// states it (`table`), else of the plane under the part alone. Parts
+/// drawn with the same camera draws share the camera's pose error; with
+/// the same table draws, the table's as well. Returns the draws and, when
+/// they were conditioned on draws of the whole table, those.
 pub fn through_camera(
     base_from_camera: &[Isometry3<f64>],
     tables: Option<&[TableDraw]>,
+    table: Option<&crate::cell::description::TableDescription>,
     camera_from_part: &PoseGaussian,
     rest: Option<&Rest>,
     rng: &mut StdRng,
-) -> Vec<Isometry3<f64>> {
+) -> (Vec<Isometry3<f64>>, Option<Vec<TableDraw>>) {
     let seen = camera_from_part.sample(base_from_camera.len(), rng);
-    base_from_camera
+    let keeps = rest.is_some() && (tables.is_some() || table.is_some());
+    let mut used = Vec::with_capacity(if keeps { base_from_camera.len() } else { 0 });
+    let poses = base_from_camera
         .iter()
         .zip(seen.poses())
         .enumerate()
         .map(|(k, (c, p))| {
             let drawn = c * p;
-            match (rest, tables.and_then(|t| t.get(k))) {
-                (Some(rest), Some(table)) => rest.condition_on_table(&drawn, table),
-                (Some(rest), None) => rest.condition_draw(&drawn, rng),
-                (None, _) => drawn,
-            }
+            let Some(rest) = rest else {
+                return drawn;
+            };
+            // A fresh draw of the table takes the same three normals, in
+            // the same order, as a fresh draw of the plane under the part.
+            let draw = match (tables.and_then(|t| t.get(k)), table) {
+                (Some(given), _) => *given,
+                (None, Some(table)) => table_draw(table, rng),
+                (None, None) => return rest.condition_draw(&drawn, rng),
+            };
+            used.push(draw);
+            rest.condition_on_table(&drawn, &draw)
         })
-        .collect()
+        .collect();
+    (
+        poses,
+        (keeps && used.len() == base_from_camera.len()).then_some(used),
+    )
 }
 
 /// Where a part sits on another after an insertion: its face on the
@@ -262,43 +334,76 @@ pub struct Pinned {
 /// moved the part by other means (a squeeze resets the part across the
 /// jaws, whatever the camera said) leaves a partial dependence, which `A`
 /// measures; re-anchoring the whole pose would count the camera twice on
-/// those axes.
+/// those axes. With the table's error each particle was drawn with
+/// (`own_tables`) and new draws of it (`tables`), the regression is on the
+/// camera's and the table's errors together (`ξ_C` then holds the table's
+/// height and two tilts too).
 fn reanchored(
     p: &Particles,
     own: &[Isometry3<f64>],
+    own_tables: Option<&[TableDraw]>,
     base_from_camera: &[Isometry3<f64>],
+    tables: Option<&[TableDraw]>,
     rng: &mut StdRng,
 ) -> Vec<Isometry3<f64>> {
     use crate::belief::{left_perturbation, left_perturbed};
-    use nalgebra::{Matrix6, Vector6};
+    use nalgebra::{DMatrix, DVector, Vector6};
+    let tables = match (own_tables, tables) {
+        (Some(own_t), Some(new_t))
+            if own_t.len() == own.len() && new_t.len() == base_from_camera.len() =>
+        {
+            Some((own_t, new_t))
+        }
+        _ => None,
+    };
     let (part_ref, camera_ref) = (p.poses()[0], own[0]);
     let tangent = |from: &Isometry3<f64>, to: &Isometry3<f64>| {
         let (r, t) = left_perturbation(from, to);
         Vector6::new(r.x, r.y, r.z, t.x, t.y, t.z)
     };
+    let source = |camera: &Isometry3<f64>, table: Option<&TableDraw>| {
+        let c = tangent(&camera_ref, camera);
+        match table {
+            Some(t) => {
+                DVector::from_iterator(9, c.iter().copied().chain([t.height, t.tilt.x, t.tilt.y]))
+            }
+            None => DVector::from_iterator(6, c.iter().copied()),
+        }
+    };
     let w = p.weights().normalized();
     let xs: Vec<Vector6<f64>> = p.poses().iter().map(|x| tangent(&part_ref, x)).collect();
-    let cs: Vec<Vector6<f64>> = own.iter().map(|c| tangent(&camera_ref, c)).collect();
-    let mean = |v: &[Vector6<f64>]| v.iter().zip(&w).map(|(x, w)| x * *w).sum::<Vector6<f64>>();
-    let (x_bar, c_bar) = (mean(&xs), mean(&cs));
-    let (mut cxc, mut ccc) = (Matrix6::zeros(), Matrix6::zeros());
+    let cs: Vec<DVector<f64>> = own
+        .iter()
+        .enumerate()
+        .map(|(k, c)| source(c, tables.map(|(t, _)| &t[k])))
+        .collect();
+    let dim = cs[0].len();
+    let x_bar = xs.iter().zip(&w).map(|(x, w)| x * *w).sum::<Vector6<f64>>();
+    let c_bar = cs
+        .iter()
+        .zip(&w)
+        .fold(DVector::zeros(dim), |acc, (c, w)| acc + c * *w);
+    let (mut cxc, mut ccc) = (DMatrix::zeros(6, dim), DMatrix::zeros(dim, dim));
     for ((x, c), w) in xs.iter().zip(&cs).zip(&w) {
-        cxc += (x - x_bar) * (c - c_bar).transpose() * *w;
-        ccc += (c - c_bar) * (c - c_bar).transpose() * *w;
+        let dc = c - &c_bar;
+        cxc += DMatrix::from_column_slice(6, 1, (x - x_bar).as_slice()) * dc.transpose() * *w;
+        ccc += &dc * dc.transpose() * *w;
     }
-    // A camera axis that does not vary (an exactly known axis) regresses on
+    // A source axis that does not vary (an exactly known axis) regresses on
     // nothing: a pseudo-inverse.
-    let a = cxc
-        * ccc
-            .pseudo_inverse(1e-18)
-            .unwrap_or_else(|_| Matrix6::zeros());
+    let a = ccc
+        .pseudo_inverse(1e-18)
+        .map(|inv| &cxc * inv)
+        .unwrap_or_else(|_| DMatrix::zeros(6, dim));
     let picks = p.weights().systematic_indices(base_from_camera.len(), rng);
     base_from_camera
         .iter()
         .zip(picks)
-        .map(|(camera, k)| {
-            let residual = xs[k] - x_bar - a * (cs[k] - c_bar);
-            let xi = x_bar + a * (tangent(&camera_ref, camera) - c_bar) + residual;
+        .enumerate()
+        .map(|(j, (camera, k))| {
+            let new = source(camera, tables.map(|(_, t)| &t[j]));
+            let shift = &a * (new - &cs[k]);
+            let xi = xs[k] + Vector6::from_column_slice(shift.as_slice());
             left_perturbed(
                 &part_ref,
                 &nalgebra::Vector3::new(xi[0], xi[1], xi[2]),
@@ -331,22 +436,32 @@ pub fn jointly_with_camera(
                 camera_from_part,
                 rest,
             }),
-        ) if located_by == camera => Some(through_camera(
-            base_from_camera,
-            tables,
-            camera_from_part,
-            rest.as_deref(),
-            rng,
-        )),
+        ) if located_by == camera => Some(
+            through_camera(
+                base_from_camera,
+                tables,
+                None,
+                camera_from_part,
+                rest.as_deref(),
+                rng,
+            )
+            .0,
+        ),
         (
             Representation::Particles(p),
             Some(CameraLink::Drawn {
                 camera: drawn_by,
                 base_from_camera: own,
+                tables: own_tables,
             }),
-        ) if drawn_by == camera && own.len() == p.len() => {
-            Some(reanchored(p, own, base_from_camera, rng))
-        }
+        ) if drawn_by == camera && own.len() == p.len() => Some(reanchored(
+            p,
+            own,
+            own_tables.as_deref(),
+            base_from_camera,
+            tables,
+            rng,
+        )),
         _ => None,
     }
 }
@@ -544,6 +659,139 @@ mod tests {
             log.approximations
         );
         assert!((back.cov_trans()[(0, 0)] / 1e-6 - 1.0).abs() < 0.1);
+    }
+
+    /// Two boxes 0.2 m apart on one table, located through one camera. The
+    /// first is drawn into particles through the camera and a fresh draw
+    /// of the whole table each, and keeps both (as a grasp does); drawn
+    /// again later with new camera and table draws, jointly with the
+    /// second, their relative height must vary as it did when both were
+    /// drawn together (the tilts' lever across them, σ_t · 0.2 m = 60 µm),
+    /// to 10 % over 4 000 draws, not as two independent tables would make
+    /// it (√2 × 100 µm and more). The fresh table draws give the first box
+    /// the height σ its own plane states, to 5 %.
+    #[test]
+    fn a_part_drawn_off_the_table_keeps_its_share_of_it() {
+        use crate::cell::description::TableDescription;
+        use crate::estimate::surface::{Face, Plane};
+        let table = TableDescription {
+            height_m: 0.0,
+            centre_xy_m: [0.5, 0.0],
+            sigma_height_m: 1e-4,
+            sigma_tilt_rad: 3e-4,
+        };
+        let n = 4000;
+        let mut rng = StdRng::seed_from_u64(11);
+        let camera = PoseGaussian::new(
+            Isometry3::identity(),
+            Matrix3::identity() * 1e-6,
+            Matrix3::identity() * 1e-6,
+        )
+        .expect("valid");
+        let seen_at = |y: f64| {
+            PoseGaussian::new(
+                Isometry3::translation(0.5, y, 0.03),
+                Matrix3::identity() * 2.5e-5,
+                Matrix3::identity() * 2.5e-6,
+            )
+            .expect("valid")
+        };
+        let rest_at = |seen: &PoseGaussian| {
+            let at = seen.mean().translation.vector;
+            let (height, sigma_height) = table.height_at([at.x, at.y]);
+            let plane = Plane {
+                point: nalgebra::Vector3::new(at.x, at.y, height),
+                normal: nalgebra::Vector3::z(),
+                sigma_height,
+                sigma_tilt: table.sigma_tilt_rad,
+            };
+            let half = nalgebra::Vector3::new(0.01, 0.025, 0.03);
+            let (face, _) = Face::lowest(seen.mean(), &half, &plane.normal);
+            (Rest::new(seen, face, plane), sigma_height)
+        };
+        let (seen_a, seen_b) = (seen_at(0.1), seen_at(-0.1));
+        let ((rest_a, sigma_a), (rest_b, _)) = (rest_at(&seen_a), rest_at(&seen_b));
+        let z_sd = |v: &[f64]| {
+            let m = v.iter().sum::<f64>() / v.len() as f64;
+            (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / v.len() as f64).sqrt()
+        };
+        let relative = |a: &[Isometry3<f64>], b: &[Isometry3<f64>]| {
+            let dz: Vec<f64> = a
+                .iter()
+                .zip(b)
+                .map(|(a, b)| a.translation.z - b.translation.z)
+                .collect();
+            z_sd(&dz)
+        };
+        // Drawn together: the truth the later draws must keep.
+        let cameras = camera.sample(n, &mut rng).poses().to_vec();
+        let (a, tables) = through_camera(
+            &cameras,
+            None,
+            Some(&table),
+            &seen_a,
+            Some(&rest_a),
+            &mut rng,
+        );
+        let tables = tables.expect("drawn on the whole table");
+        assert_eq!(tables.len(), n);
+        let heights: Vec<f64> = a.iter().map(|p| p.translation.z).collect();
+        assert!(
+            (z_sd(&heights) / sigma_a - 1.0).abs() < 0.05,
+            "{} against {sigma_a}",
+            z_sd(&heights)
+        );
+        let (b, _) = through_camera(
+            &cameras,
+            Some(&tables),
+            None,
+            &seen_b,
+            Some(&rest_b),
+            &mut rng,
+        );
+        let together = relative(&a, &b);
+        assert!((together / 60e-6 - 1.0).abs() < 0.1, "{together}");
+        let held = |tables: Option<Vec<TableDraw>>| PartBelief {
+            link: Some(CameraLink::Drawn {
+                camera: "camera".into(),
+                base_from_camera: cameras.clone(),
+                tables,
+            }),
+            ..PartBelief::new(
+                Frame::Base,
+                Representation::Particles(Particles::uniform(a.clone())),
+            )
+        };
+        // Later, with new draws of the camera and the table.
+        let again = camera.sample(n, &mut rng).poses().to_vec();
+        let new_tables = table_draws(Some(&table), n, &mut rng).expect("stated");
+        let b2 = through_camera(
+            &again,
+            Some(&new_tables),
+            None,
+            &seen_b,
+            Some(&rest_b),
+            &mut rng,
+        )
+        .0;
+        let kept = jointly_with_camera(
+            &held(Some(tables.clone())),
+            "camera",
+            &again,
+            Some(&new_tables),
+            &mut rng,
+        )
+        .expect("drawn through the camera");
+        let kept_sd = relative(&kept, &b2);
+        assert!(
+            (kept_sd / together - 1.0).abs() < 0.1,
+            "{kept_sd} against {together}"
+        );
+        // Without the table draws the share is lost.
+        let lost = jointly_with_camera(&held(None), "camera", &again, Some(&new_tables), &mut rng)
+            .expect("drawn through the camera");
+        let lost_sd = relative(&lost, &b2);
+        assert!(lost_sd > 2.0 * together, "{lost_sd} against {together}");
     }
 
     /// A seat's draws are aligned with the seated part's particles: a new

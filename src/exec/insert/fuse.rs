@@ -12,7 +12,9 @@
 //! The update is an ensemble Kalman filter over joint draws of the two
 //! parts: each held particle in the base through the tool with the arm's
 //! error it keeps, with a draw of the target made through the camera the particle
-//! was drawn with when they share it (`store::jointly_with_camera`). The
+//! was drawn with when they share it, and conditioned on the table's draw
+//! the particle was grasped with when both stood on the table
+//! (`store::jointly_with_camera`). The
 //! state of a draw is both poses' left perturbations (12), the measurement
 //! the offsets (2 or 4); each draw is moved by the ensemble's gain towards
 //! a draw of the measurement (perturbed observations), so the joint
@@ -21,7 +23,7 @@
 //!
 //! Afterwards the held part keeps its particles (moved, the same weights,
 //! camera draws and arm errors), the target becomes particles aligned one
-//! to one with them (the same camera draws), and the seat keeps the
+//! to one with them (the same camera and table draws), and the seat keeps the
 //! target's draws so that the release composes each held particle with
 //! its own target draw.
 
@@ -108,21 +110,29 @@ pub(super) fn fuse(
     // The held belief's own shared errors, index-aligned with its particles
     // (as_particles keeps particles as they are).
     let held = ctx.store.get(moving).cloned().unwrap_or(held);
-    let cameras = match &held.link {
+    let (cameras, tables) = match &held.link {
         Some(CameraLink::Drawn {
             camera,
             base_from_camera,
-        }) if base_from_camera.len() == n => Some((camera.clone(), base_from_camera.clone())),
-        _ => None,
+            tables,
+        }) if base_from_camera.len() == n => (
+            Some((camera.clone(), base_from_camera.clone())),
+            tables.clone().filter(|t| t.len() == n),
+        ),
+        _ => (None, None),
     };
     let errors = match &held.robot {
         Some(errors) if errors.len() == n => errors.clone(),
         _ => ctx.robot_errors(n),
     };
     let joint = match &cameras {
-        Some((camera, draws)) if !ctx.config.independent => {
-            jointly_with_camera(&target_belief, camera, draws, None, &mut ctx.rng)
-        }
+        Some((camera, draws)) if !ctx.config.independent => jointly_with_camera(
+            &target_belief,
+            camera,
+            draws,
+            tables.as_deref(),
+            &mut ctx.rng,
+        ),
         _ => None,
     };
     let is_joint = joint.is_some();
@@ -159,6 +169,7 @@ pub(super) fn fuse(
                 (Some((camera, draws)), true) => Some(CameraLink::Drawn {
                     camera: camera.clone(),
                     base_from_camera: draws.clone(),
+                    tables: tables.clone(),
                 }),
                 _ => None,
             },
