@@ -385,15 +385,18 @@ pub(super) fn release(
     );
     let speed = ctx.free_speed();
     ctx.cell(|c, k| c.move_to(&retreat, speed, k))?;
-    // What the jaws do to the part as they open is not modelled: in the sim
-    // they push it along their closing axis (48 ± 43 µm over seeds 0–99 of
-    // `tasks/single_pin.task`) and turn it back about its axis towards the
-    // hand's angle (by 0.44 of its error in the hand).
+    // The push of the opening jaws along their closing axis is not
+    // modelled (in the sim −52 ± 47 µm over seeds 0–199 of
+    // `tasks/single_pin.task`, under the arm's error); their turn is.
     out.log.approximations.push(format!(
-        "{name}: let go where the jaws held it (the push and the turn of their opening are not modelled)"
+        "{name}: let go where the jaws held it, turned about the pads' normal by their opening (their push along the closing axis is not modelled)"
     ));
-    let Some(held) = ctx.store.get(&name).cloned() else {
+    let Some(mut held) = ctx.store.get(&name).cloned() else {
         return Err(ExecError::Internal(format!("release of {name}, which has no belief")).into());
+    };
+    held.representation = {
+        let mut side = ctx.side_rng();
+        opened(held.representation, &mut side).map_err(|e| ExecError::Internal(e.to_string()))?
     };
     // Particles keep their camera draws (each maps one to one); a
     // Gaussian through the tool no longer factors through the camera.
@@ -443,6 +446,73 @@ pub(super) fn release(
         );
     }
     Ok(StepOutcome::Ok)
+}
+
+/// The share of a held part's turn about the gripper's z (the axis along
+/// the pads' faces, the part's own vertical in a grasp from above) that
+/// the opening jaws take back, towards the hand's angle: the last pad in
+/// contact squares the part against itself. What the sim shows, as the
+/// regression of the turn at the release on the in-hand error, varies
+/// with the task: 0.45 of it (and 0.12 mrad about that) over seeds 0–199
+/// of `tasks/single_pin.task`, 0.36 (0.08 mrad) for the middle part of
+/// `tasks/stack.task` over seeds 0–99, 0.06 (0.06 mrad) for its top part.
+/// 0.35 with [`OPENING_TURN_SIGMA_RAD`] leaves the first two a little
+/// conservative and the third a little overconfident.
+const OPENING_TURN_FRACTION: f64 = 0.35;
+
+/// σ of the opening jaws' turn about the gripper's z beyond that share
+/// (rad).
+const OPENING_TURN_SIGMA_RAD: f64 = 0.09e-3;
+
+/// A held belief (in the gripper frame) as the opening jaws leave it: the
+/// turn about the gripper's z from the belief's mean (where the squeeze
+/// put the hand's angle) shrunk by [`OPENING_TURN_FRACTION`], and
+/// [`OPENING_TURN_SIGMA_RAD`] added (from `rng`). Particles turned more
+/// than 0.1 rad from the mean (another of a symmetric part's modes) are
+/// left as they are. A Gaussian's rotation covariance is mapped the same
+/// way, to first order.
+fn opened(
+    held: Representation,
+    rng: &mut rand::rngs::StdRng,
+) -> Result<Representation, crate::belief::BeliefError> {
+    use rand_distr::{Distribution, StandardNormal};
+    let keep = 1.0 - OPENING_TURN_FRACTION;
+    match held {
+        Representation::Gaussian(g) => {
+            let mut shrink = Matrix3::identity();
+            shrink[(2, 2)] = keep;
+            let mut cov_rot = shrink * g.cov_rot() * shrink;
+            cov_rot[(2, 2)] += OPENING_TURN_SIGMA_RAD.powi(2);
+            Ok(Representation::Gaussian(PoseGaussian::new(
+                *g.mean(),
+                cov_rot,
+                *g.cov_trans(),
+            )?))
+        }
+        Representation::Particles(particles) => {
+            let mean = particles.fit_gaussian()?.mean().rotation;
+            let poses = particles
+                .poses()
+                .iter()
+                .map(|p| {
+                    let turned = (p.rotation * mean.inverse()).scaled_axis().z;
+                    let noise: f64 = StandardNormal.sample(rng);
+                    if turned.abs() > 0.1 {
+                        return *p;
+                    }
+                    let back = nalgebra::UnitQuaternion::from_scaled_axis(
+                        Vector3::z()
+                            * (-OPENING_TURN_FRACTION * turned + OPENING_TURN_SIGMA_RAD * noise),
+                    );
+                    Isometry3::from_parts(p.translation, back * p.rotation)
+                })
+                .collect();
+            Ok(Representation::Particles(Particles::from_log_weights(
+                poses,
+                particles.weights().log_values().to_vec(),
+            )?))
+        }
+    }
 }
 
 /// σ of a seated face's height on the face it sits on (m) and of its two
@@ -1220,6 +1290,63 @@ mod tests {
         );
     }
 
+    /// The opening's turn about the gripper's z: a Gaussian's variance
+    /// about it is (1 − k)² σ² + σ_o² exactly, the other axes untouched;
+    /// particles turned about it spread the same: to 1 % against their own
+    /// spread before (the added turn's sampling error is 0.01 % of it), to
+    /// 7 % against the Gaussian's (4 000 draws: 3 of the variance's
+    /// standard errors); their translations kept; a particle in another
+    /// mode is left alone.
+    #[test]
+    fn the_opening_jaws_take_back_a_share_of_the_turn_in_the_hand() {
+        let held = held_gaussian();
+        let keep = 1.0 - OPENING_TURN_FRACTION;
+        let expected = keep * keep * 4e-6 + OPENING_TURN_SIGMA_RAD.powi(2);
+        let mut rng = rand::rngs::StdRng::seed_from_u64(4);
+        let Ok(Representation::Gaussian(g)) =
+            opened(Representation::Gaussian(held.clone()), &mut rng)
+        else {
+            panic!("a Gaussian stays a Gaussian");
+        };
+        assert!((g.cov_rot()[(2, 2)] - expected).abs() < 1e-18);
+        assert_eq!(g.cov_rot()[(0, 0)], 1e-6);
+        assert_eq!(g.cov_trans(), held.cov_trans());
+        let mut particles = held
+            .sample(4000, &mut rand::rngs::StdRng::seed_from_u64(5))
+            .poses()
+            .to_vec();
+        let far = Isometry3::from_parts(
+            Translation3::new(0.0, 0.0, 0.03),
+            UnitQuaternion::from_scaled_axis(Vector3::z() * std::f64::consts::FRAC_PI_2),
+        );
+        particles.push(far);
+        let Ok(Representation::Particles(p)) = opened(
+            Representation::Particles(Particles::uniform(particles.clone())),
+            &mut rng,
+        ) else {
+            panic!("particles stay particles");
+        };
+        assert_eq!(p.poses()[4000], far);
+        let fit = |poses: &[Isometry3<f64>]| {
+            Particles::uniform(poses.to_vec())
+                .fit_gaussian()
+                .expect("particles")
+        };
+        let (before, after) = (fit(&particles[..4000]), fit(&p.poses()[..4000]));
+        let zz = after.cov_rot()[(2, 2)];
+        let drawn = keep * keep * before.cov_rot()[(2, 2)] + OPENING_TURN_SIGMA_RAD.powi(2);
+        assert!((zz / drawn - 1.0).abs() < 0.01, "{zz} against {drawn}");
+        assert!(
+            (zz / expected - 1.0).abs() < 0.07,
+            "{zz} against {expected}"
+        );
+        let xx = (after.cov_rot()[(0, 0)], before.cov_rot()[(0, 0)]);
+        assert!((xx.0 / xx.1 - 1.0).abs() < 0.01, "{xx:?}");
+        for (a, b) in p.poses().iter().zip(&particles) {
+            assert_eq!(a.translation, b.translation);
+        }
+    }
+
     #[test]
     fn release_keeps_particles_as_particles() {
         let particles = held_gaussian().sample(2000, &mut rand::rngs::StdRng::seed_from_u64(2));
@@ -1311,8 +1438,12 @@ mod tests {
             let s = g.cov_rot()[(axis, axis)].sqrt();
             assert!((s / tilt - 1.0).abs() < 0.1, "{axis}: {s} vs {tilt}");
         }
-        // Its turn about the vertical stays the hand's (1 mrad).
-        assert!((g.cov_rot()[(2, 2)].sqrt() / 1e-3 - 1.0).abs() < 0.1);
+        // Its turn about the vertical is the hand's (1 mrad) as the
+        // opening jaws leave it.
+        let keep = 1.0 - OPENING_TURN_FRACTION;
+        let turn = (keep * keep * 1e-6 + OPENING_TURN_SIGMA_RAD.powi(2)).sqrt();
+        let s = g.cov_rot()[(2, 2)].sqrt();
+        assert!((s / turn - 1.0).abs() < 0.1, "{s} vs {turn}");
     }
 
     #[test]

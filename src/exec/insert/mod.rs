@@ -24,7 +24,8 @@
 //!    (`search::Pecks`: lift, step, press along the axis, on a hexagonal
 //!    lattice of the capture's radius, greedy in the belief's mass): a
 //!    press sliding across it drags it and tips it within that pin's
-//!    clearance (`drag.rs`), whatever its force.
+//!    clearance (`drag.rs`), whatever its force, and the pecks still turn
+//!    it a little about the pin (`drag::peck_turn`).
 //! 5. **Measurement.** Home, the held feature is on the target's axis to
 //!    the clearance: fused into both parts' beliefs (`fuse.rs`), and the
 //!    part seated on the target's face for its release.
@@ -244,12 +245,8 @@ pub(super) fn insert(
     let start = approach(ctx, &s, &plan)?;
     let searched = search(ctx, insert, &s, &plan, start, out)?;
     if plan.pecks.is_some() {
-        if out.record.path_length_m.is_some_and(|l| l > 0.0) {
-            out.log.approximations.push(format!(
-                "{}: pecked, pressed only along its pin's axis: taken as not moved",
-                s.target.name
-            ));
-        }
+        let pressed = out.record.search_time_s.unwrap_or(0.0);
+        drag::peck_turn(ctx, &s.target.name, pressed, &mut out.log);
     } else if out.record.path_length_m.is_some_and(|l| l > 0.0) {
         let pressed = out.record.search_time_s.unwrap_or(0.0);
         drag::drag(ctx, &s.target.name, pressed, &mut out.log);
