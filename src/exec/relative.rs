@@ -2,8 +2,8 @@
 //! belief about `A`'s pose in `B`'s frame after a step, drawn jointly from
 //! the store wherever the two share an error (a camera both were located
 //! through, the table both stood on, the arm's error for the held one) and
-//! recorded in the trace on
-//! `B`'s axes, with its NEES against the cell's truth when it knows it.
+//! recorded in the trace on `B`'s axes, with its NEES against the cell's
+//! truth when it knows it.
 
 use super::store::{
     CameraDraws, CameraLink, Frame, PartBelief, Representation, jointly_with_camera, table_draws,
