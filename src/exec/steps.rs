@@ -389,7 +389,7 @@ pub(super) fn release(
     // modelled (in the sim −52 ± 47 µm over seeds 0–199 of
     // `tasks/single_pin.task`, under the arm's error); their turn is.
     out.log.approximations.push(format!(
-        "{name}: let go where the jaws held it, turned about the pads' normal by their opening (their push along the closing axis is not modelled)"
+        "{name}: let go where the jaws held it, turned back about the gripper's z towards the hand's angle by their opening (their push along the closing axis is not modelled)"
     ));
     let Some(mut held) = ctx.store.get(&name).cloned() else {
         return Err(ExecError::Internal(format!("release of {name}, which has no belief")).into());
