@@ -455,9 +455,12 @@ pub(super) fn release(
 /// regression of the turn at the release on the in-hand error, varies
 /// with the task: 0.45 of it (and 0.12 mrad about that) over seeds 0–199
 /// of `tasks/single_pin.task`, 0.36 (0.08 mrad) for the middle part of
-/// `tasks/stack.task` over seeds 0–99, 0.06 (0.06 mrad) for its top part.
-/// 0.35 with [`OPENING_TURN_SIGMA_RAD`] leaves the first two a little
-/// conservative and the third a little overconfident.
+/// `tasks/stack.task` over seeds 0–99, 0.06 (0.06 mrad) for its top part,
+/// 0.22 (0.12 mrad) for the prism of `tasks/hexagon.task` over seeds 0–49.
+/// 0.35 with [`OPENING_TURN_SIGMA_RAD`] minimises the sum of the squared
+/// logs of the four angles' (error / σ)² after the release, which it
+/// leaves at 0.80, 0.71, 1.16 and 1.55: the first two a little
+/// conservative, the last two overconfident.
 const OPENING_TURN_FRACTION: f64 = 0.35;
 
 /// σ of the opening jaws' turn about the gripper's z beyond that share
