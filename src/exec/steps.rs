@@ -262,17 +262,30 @@ fn resting(
     Ok(best)
 }
 
-/// σ of the tilt a squeeze gives a part in the closing plane (about the
-/// gripper's y, along the jaws), rad: the planar squeeze model has no
-/// tilt, and a part pushed across the table by a pad tips a little before
-/// both pads hold it. Zero-mean, the same for every part: what the sim
-/// shows is neither. Over 80 seeds of `tasks/single_pin.task` the box's
-/// in-hand error about that axis is −0.68 mrad on average with 0.34 mrad
-/// about it (0.76 RMS, clustered by which pad pushes and which way the
-/// box is turned); over 60 seeds of `tasks/hexagon.task` the prism's is
-/// +0.8 mrad when one pad pushes and −2.0 mrad when the other does (1.51
-/// RMS, each within 0.15), and it carries the prism's centre across the
-/// jaws by some 15 mm × the tilt. 1 mrad is between the two (issue #19).
+/// σ of the tilt a squeeze leaves a part in the closing plane (about the
+/// gripper's y, along the jaws), rad. Two flat jaws pressed on two
+/// parallel faces square the part to themselves: whatever the part leaned
+/// towards a pad before the squeeze (the table's tilt, the hand's) is gone
+/// once both pads hold it, and what is left is how it sits between them.
+/// In the sim that is set by the weight the pads take: over the 100 steps
+/// the grip settles, the hand sinks on its stiff z by the part's weight
+/// (31.7 µm for the stack's 160 g boxes at 50 kN/m), the part's own
+/// weight moves from the table to the pads, and it ends at one of two
+/// leans, by which pad pushed it first. Over 30 seeds of each task (the
+/// part's lean towards the gripper's +x, mrad, mean ± sd within a side;
+/// before the squeeze the leans spread 0.18–0.39):
+///
+/// | part | pushed one way | the other |
+/// |---|---|---|
+/// | stack's 60 mm boxes | +1.15 ± 0.05 | −0.84 ± 0.11 |
+/// | `hexagon`'s prism (60 mm) | +1.99 ± 0.18 | −0.82 ± 0.13 |
+/// | `single_pin`'s 110 mm box | +0.68 ± 0.13 | +0.61 ± 0.44 |
+/// | `place`'s peg | +1.02 ± 0.29 | +0.76 ± 0.52 |
+///
+/// The two leans are an equilibrium (the same to 0.1 mrad after 300 steps
+/// as after 100) that depends on the part in a way no model here has, so
+/// the belief takes a zero-mean lean the same for every part: 1 mrad is
+/// between them (issue #19).
 const SQUEEZE_TILT_SIGMA_RAD: f64 = 1.0e-3;
 
 /// σ of where a held part sits along the pads (the gripper's z, m) once
@@ -285,22 +298,27 @@ const SQUEEZE_TILT_SIGMA_RAD: f64 = 1.0e-3;
 /// mean here, as the tilt above.
 const SQUEEZE_SLIP_SIGMA_M: f64 = 21e-6;
 
-/// The squeeze's tilt ([`SQUEEZE_TILT_SIGMA_RAD`], from `rng`) and its
-/// slip along the pads ([`SQUEEZE_SLIP_SIGMA_M`], from `slip`) added to
-/// each held particle.
+/// The squeeze's lean and slip on each held particle (gripper frame): the
+/// jaws take out the particle's lean towards a pad and leave one of σ
+/// [`SQUEEZE_TILT_SIGMA_RAD`] (from `rng`), turned about the part's own
+/// origin; it slips along the pads by σ [`SQUEEZE_SLIP_SIGMA_M`] (from
+/// `slip`). The lean is that of the part's up axis: the axis of its frame
+/// nearest the belief's mean up (a turn of a symmetric part about it, one
+/// of its modes, leaves it).
 fn with_squeeze_residuals(
     particles: Particles,
     rng: &mut rand::rngs::StdRng,
     slip: &mut rand::rngs::StdRng,
 ) -> Result<Particles, crate::belief::BeliefError> {
     use rand_distr::{Distribution, StandardNormal};
+    let up = part_up(&particles.fit_gaussian()?.mean().rotation);
     let poses = particles
         .poses()
         .iter()
         .map(|p| {
             let angle: f64 = StandardNormal.sample(rng);
             let tilt = nalgebra::UnitQuaternion::from_scaled_axis(
-                Vector3::y() * (angle * SQUEEZE_TILT_SIGMA_RAD),
+                Vector3::y() * (lean(&(p.rotation * up)) + angle * SQUEEZE_TILT_SIGMA_RAD),
             );
             let along: f64 = StandardNormal.sample(slip);
             Isometry3::from_parts(
@@ -312,6 +330,22 @@ fn with_squeeze_residuals(
         })
         .collect();
     Particles::from_log_weights(poses, particles.weights().log_values().to_vec())
+}
+
+/// The axis of a part's frame (±x, ±y or ±z) that points most nearly up
+/// (the gripper's −z) at `mean`, a gripper-frame orientation.
+fn part_up(mean: &nalgebra::UnitQuaternion<f64>) -> Vector3<f64> {
+    let up = mean.inverse() * -Vector3::z();
+    let k = up.iamax();
+    let mut axis = Vector3::zeros();
+    axis[k] = up[k].signum();
+    axis
+}
+
+/// How far `up` (gripper frame) leans from the gripper's −z towards its
+/// +x: the turn about the gripper's y that stands it up again (rad).
+fn lean(up: &Vector3<f64>) -> f64 {
+    up.x.atan2(-up.z)
 }
 
 /// A located part standing on the table: its height and two tilts from the
@@ -1071,6 +1105,10 @@ pub(super) fn squeeze(
             let mut slip = ctx.side_rng();
             let particles = with_squeeze_residuals(particles, &mut ctx.rng, &mut slip)
                 .map_err(|e| ExecError::Internal(e.to_string()))?;
+            log.approximations.push(format!(
+                "{name}: the jaws stand it up between them: its lean towards a pad before the squeeze is replaced by a zero-mean one of σ {:.1} mrad, the same for every part (in the sim it depends on the part and on which pad pushed it)",
+                SQUEEZE_TILT_SIGMA_RAD * 1e3
+            ));
             ctx.store.set(
                 &name,
                 PartBelief {
@@ -1348,6 +1386,73 @@ mod tests {
         for (a, b) in p.poses().iter().zip(&particles) {
             assert_eq!(a.translation, b.translation);
         }
+    }
+
+    /// The squeeze stands a held part up between the jaws: whatever it
+    /// leaned towards a pad before (3 mrad σ here) is replaced by a lean
+    /// of σ `SQUEEZE_TILT_SIGMA_RAD` that does not depend on it (4 000
+    /// particles: σ within 5 %, the correlation within 0.1: 4.5 and 6
+    /// standard errors); its lean along the pads and its place across the
+    /// jaws and along them are kept exactly; a particle turned 60° about
+    /// its up axis (another mode of a hexagon) is stood up the same way.
+    #[test]
+    fn the_squeeze_stands_the_part_up_between_the_jaws() {
+        let upright = UnitQuaternion::from_scaled_axis(Vector3::x() * std::f64::consts::PI)
+            * UnitQuaternion::from_scaled_axis(Vector3::z() * 0.3);
+        let mean = Isometry3::from_parts(Translation3::new(0.0, 0.0, -0.01), upright);
+        let prior = PoseGaussian::new(
+            mean,
+            Matrix3::from_diagonal(&Vector3::new(4e-6, 9e-6, 1e-6)),
+            Matrix3::from_diagonal(&Vector3::new(1e-8, 1e-8, 1e-8)),
+        )
+        .expect("valid");
+        let mut poses = prior
+            .sample(4000, &mut rand::rngs::StdRng::seed_from_u64(8))
+            .poses()
+            .to_vec();
+        let turned = Isometry3::from_parts(
+            mean.translation,
+            UnitQuaternion::from_scaled_axis(Vector3::y() * 0.02)
+                * upright
+                * UnitQuaternion::from_scaled_axis(Vector3::z() * std::f64::consts::FRAC_PI_3),
+        );
+        poses.push(turned);
+        let up = part_up(&upright);
+        assert_eq!(up, Vector3::z());
+        let mut rng = rand::rngs::StdRng::seed_from_u64(9);
+        let mut slip = rand::rngs::StdRng::seed_from_u64(10);
+        let after = with_squeeze_residuals(Particles::uniform(poses.clone()), &mut rng, &mut slip)
+            .expect("particles");
+        let leans = |p: &[Isometry3<f64>]| -> Vec<f64> {
+            p[..4000].iter().map(|q| lean(&(q.rotation * up))).collect()
+        };
+        let (before, now) = (leans(&poses), leans(after.poses()));
+        let n = 4000.0;
+        let mean_of = |v: &[f64]| v.iter().sum::<f64>() / n;
+        let (mb, ma) = (mean_of(&before), mean_of(&now));
+        let var = |v: &[f64], m: f64| v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / n;
+        let (vb, va) = (var(&before, mb), var(&now, ma));
+        assert!(vb.sqrt() > 2.5e-3, "the prior leans: {}", vb.sqrt());
+        assert!(
+            (va.sqrt() / SQUEEZE_TILT_SIGMA_RAD - 1.0).abs() < 0.05,
+            "{} against {SQUEEZE_TILT_SIGMA_RAD}",
+            va.sqrt()
+        );
+        let cov = before
+            .iter()
+            .zip(&now)
+            .map(|(b, a)| (b - mb) * (a - ma))
+            .sum::<f64>()
+            / n;
+        assert!((cov / (vb * va).sqrt()).abs() < 0.1, "correlated");
+        for (a, b) in after.poses().iter().zip(&poses) {
+            let (ua, ub) = (a.rotation * up, b.rotation * up);
+            assert!((ua.y - ub.y).abs() < 1e-12, "the lean along the pads");
+            assert_eq!(a.translation.x, b.translation.x);
+            assert_eq!(a.translation.y, b.translation.y);
+        }
+        let last = lean(&(after.poses()[4000].rotation * up));
+        assert!(last.abs() < 5.0 * SQUEEZE_TILT_SIGMA_RAD, "{last}");
     }
 
     #[test]
