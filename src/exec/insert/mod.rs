@@ -256,7 +256,7 @@ pub(super) fn insert(
         let covered_mass = covered_mass(&plan, &searched);
         record.covered_mass = Some(covered_mass);
         out.log.approximations.push(format!(
-            "{} on {}: the searched region held {:.0} % of the offset belief and not the hole; that evidence is not used, the beliefs are left as they were",
+            "{} on {}: the searched region held {:.0} % of the offset belief and not the hole; that evidence is not used: nothing is fused into either part's belief",
             s.moving.name,
             s.target.name,
             covered_mass * 100.0
