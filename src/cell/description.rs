@@ -311,6 +311,53 @@ pub struct GripperDescription {
     /// (the sim cell's physics uses `[sim] pad_friction`).
     #[serde(default = "default_pad_friction")]
     pub pad_friction: f64,
+    /// σ of the lean a squeeze leaves a part standing between the jaws
+    /// (rad): its tilt towards a pad, about the jaws' axis, once both pads
+    /// hold it. The jaws stand the part up (what it leaned before is gone)
+    /// and their pads' give under the grip sets what is left, so this is
+    /// the gripper's to state. Default 1 mrad, measured in the sim cell
+    /// (the figures are in `cell/description.rs`).
+    #[serde(default = "default_squeeze_lean_sigma")]
+    pub squeeze_lean_sigma_rad: f64,
+    /// σ of where a held part sits along the pads (the gripper's z, m)
+    /// once the squeeze has settled and the arm moves it, against where the
+    /// hand stood at the squeeze: the pads give and the part creeps in the
+    /// grip. Default 21 µm, measured in the sim cell.
+    #[serde(default = "default_squeeze_slip_sigma")]
+    pub squeeze_slip_sigma_m: f64,
+}
+
+/// The sim cell's lean after a squeeze, over 30 seeds of each task (the
+/// part's lean towards the gripper's +x, mrad, mean ± sd within a side;
+/// before the squeeze the leans spread 0.18–0.39):
+///
+/// | part | pushed from +x | from −x |
+/// |---|---|---|
+/// | `stack`'s 60 mm boxes | +1.15 ± 0.05 | −0.84 ± 0.11 |
+/// | `hexagon`'s prism (60 mm) | +1.99 ± 0.18 | −0.82 ± 0.13 |
+/// | `single_pin`'s 110 mm box | +0.68 ± 0.13 | +0.61 ± 0.44 |
+/// | `place`'s peg | +1.02 ± 0.29 | +0.76 ± 0.52 |
+///
+/// Over the 100 steps the grip settles, the hand sinks on its stiff z by
+/// the part's weight (31.7 µm for the stack's 160 g boxes at 50 kN/m): the
+/// weight moves from the table to the pads, and the part ends at one of
+/// two leans, by which pad pushed it first (the same to 0.1 mrad after 300
+/// steps). The lean is the contacts' give: with `[sim] contact_hz` at 400
+/// the stack's boxes lean 5.2 mrad; at 1 500 (12 or 24 substeps) 0.08–0.23
+/// mrad, the prism's too, one way whichever pad pushes (3 seeds each).
+/// It depends on the part in a way no model here has, so the belief takes
+/// a zero-mean lean the same for every part; 1 mrad is about the four
+/// parts' pooled RMS (1.10; 1.03, 1.53, 0.72, 0.96 each).
+fn default_squeeze_lean_sigma() -> f64 {
+    1.0e-3
+}
+
+/// The sim cell's slip along the pads: over seeds 0–99 of
+/// `tasks/stack.task`, the middle part held against the top one on the
+/// same table (their relative height, in which the table's error
+/// cancels), −14.5 µm on average with 15.2 µm about it, 21 µm RMS.
+fn default_squeeze_slip_sigma() -> f64 {
+    21e-6
 }
 
 fn default_pad_width() -> f64 {
@@ -707,6 +754,8 @@ impl CellDescription {
                     width_sigma_m: default_width_sigma(),
                     pad_width_m: default_pad_width(),
                     pad_friction: default_pad_friction(),
+                    squeeze_lean_sigma_rad: default_squeeze_lean_sigma(),
+                    squeeze_slip_sigma_m: default_squeeze_slip_sigma(),
                 },
                 force_sensor: default_force_sensor(),
                 limits: default_limits(),
@@ -795,6 +844,14 @@ impl CellDescription {
         positive("gripper.max_force_n", self.gripper.max_force_n)?;
         non_negative("gripper.min_force_n", self.gripper.min_force_n)?;
         non_negative("gripper.width_sigma_m", self.gripper.width_sigma_m)?;
+        non_negative(
+            "gripper.squeeze_lean_sigma_rad",
+            self.gripper.squeeze_lean_sigma_rad,
+        )?;
+        non_negative(
+            "gripper.squeeze_slip_sigma_m",
+            self.gripper.squeeze_slip_sigma_m,
+        )?;
         if self.gripper.min_force_n > self.gripper.max_force_n {
             return Err(invalid(format!(
                 "gripper.min_force_n ({}) exceeds gripper.max_force_n ({})",
@@ -1026,5 +1083,41 @@ mod tests {
         assert_eq!(rest("settle_s = 0.02\n").expect("valid"), 0.02);
         let error = rest("settle_s = -0.1\n").expect_err("refused");
         assert!(error.to_string().contains("robot.settle_s"), "{error}");
+    }
+
+    #[test]
+    fn the_squeeze_leaves_a_milliradian_of_lean_unless_told_and_never_less_than_zero() {
+        let builtin = include_str!("../../tasks/cells/builtin.toml");
+        assert_eq!(
+            CellDescription::builtin().gripper.squeeze_lean_sigma_rad,
+            CellDescription::from_toml(builtin, "c.toml")
+                .expect("valid")
+                .gripper
+                .squeeze_lean_sigma_rad
+        );
+        let gripper = |line: &str| {
+            let text: String = builtin
+                .lines()
+                .filter(|l| !l.starts_with("squeeze_"))
+                .map(|l| match l {
+                    "[gripper]" => format!("[gripper]\n{line}"),
+                    _ => format!("{l}\n"),
+                })
+                .collect();
+            CellDescription::from_toml(&text, "c.toml").map(|c| c.gripper)
+        };
+        let unsaid = gripper("").expect("valid");
+        assert_eq!(unsaid.squeeze_lean_sigma_rad, 1e-3);
+        assert_eq!(unsaid.squeeze_slip_sigma_m, 21e-6);
+        let said = gripper("squeeze_lean_sigma_rad = 0.004\n").expect("valid");
+        assert_eq!(said.squeeze_lean_sigma_rad, 0.004);
+        for line in [
+            "squeeze_lean_sigma_rad = -0.001\n",
+            "squeeze_slip_sigma_m = -1e-6\n",
+        ] {
+            let error = gripper(line).expect_err("refused");
+            let key = line.split(' ').next().expect("a key");
+            assert!(error.to_string().contains(key), "{error}");
+        }
     }
 }

@@ -262,53 +262,18 @@ fn resting(
     Ok(best)
 }
 
-/// σ of the tilt a squeeze leaves a part in the closing plane (about the
-/// gripper's y, along the jaws), rad. Two flat jaws pressed on two
-/// parallel faces square the part to themselves: whatever the part leaned
-/// towards a pad before the squeeze (the table's tilt, the hand's) is gone
-/// once both pads hold it, and what is left is how it sits between them.
-/// In the sim that is set by the weight the pads take: over the 100 steps
-/// the grip settles, the hand sinks on its stiff z by the part's weight
-/// (31.7 µm for the stack's 160 g boxes at 50 kN/m), the part's own
-/// weight moves from the table to the pads, and it ends at one of two
-/// leans, by which pad pushed it first. Over 30 seeds of each task (the
-/// part's lean towards the gripper's +x, mrad, mean ± sd within a side;
-/// before the squeeze the leans spread 0.18–0.39):
-///
-/// | part | pushed one way | the other |
-/// |---|---|---|
-/// | stack's 60 mm boxes | +1.15 ± 0.05 | −0.84 ± 0.11 |
-/// | `hexagon`'s prism (60 mm) | +1.99 ± 0.18 | −0.82 ± 0.13 |
-/// | `single_pin`'s 110 mm box | +0.68 ± 0.13 | +0.61 ± 0.44 |
-/// | `place`'s peg | +1.02 ± 0.29 | +0.76 ± 0.52 |
-///
-/// The two leans are an equilibrium (the same to 0.1 mrad after 300 steps
-/// as after 100) that depends on the part in a way no model here has, so
-/// the belief takes a zero-mean lean the same for every part: 1 mrad is
-/// between them (issue #19).
-const SQUEEZE_TILT_SIGMA_RAD: f64 = 1.0e-3;
-
-/// σ of where a held part sits along the pads (the gripper's z, m) once
-/// the squeeze has settled and the arm moves it, against where the hand
-/// stood at the squeeze: the pads give and the part creeps in the grip,
-/// which the planar squeeze does not model. Over seeds 0–99 of
-/// `tasks/stack.task`, the middle part held against the top one on the
-/// same table (their relative height, in which the table's error
-/// cancels): −14.5 µm on average with 15.2 µm about it, 21 µm RMS. Zero-
-/// mean here, as the tilt above.
-const SQUEEZE_SLIP_SIGMA_M: f64 = 21e-6;
-
 /// The squeeze's lean and slip on each held particle (gripper frame): the
 /// jaws take out the particle's lean towards a pad and leave one of σ
-/// [`SQUEEZE_TILT_SIGMA_RAD`] (from `rng`), turned about the part's own
-/// origin; it slips along the pads by σ [`SQUEEZE_SLIP_SIGMA_M`] (from
-/// `slip`). The lean is that of the part's up axis: the axis of its frame
-/// nearest the belief's mean up (a turn of a symmetric part about it, one
-/// of its modes, leaves it).
+/// `lean` (the cell's `gripper.squeeze_lean_sigma_rad`, from `rng`),
+/// turned about the part's own origin; it slips along the pads by σ `slip`
+/// (`gripper.squeeze_slip_sigma_m`, from `slip_rng`). The lean is that of
+/// the part's up axis: the axis of its frame nearest the belief's mean up
+/// (a turn of a symmetric part about it, one of its modes, leaves it).
 fn with_squeeze_residuals(
     particles: Particles,
+    (lean_sigma, slip_sigma): (f64, f64),
     rng: &mut rand::rngs::StdRng,
-    slip: &mut rand::rngs::StdRng,
+    slip_rng: &mut rand::rngs::StdRng,
 ) -> Result<Particles, crate::belief::BeliefError> {
     use rand_distr::{Distribution, StandardNormal};
     let up = part_up(&particles.fit_gaussian()?.mean().rotation);
@@ -318,12 +283,12 @@ fn with_squeeze_residuals(
         .map(|p| {
             let angle: f64 = StandardNormal.sample(rng);
             let tilt = nalgebra::UnitQuaternion::from_scaled_axis(
-                Vector3::y() * (lean(&(p.rotation * up)) + angle * SQUEEZE_TILT_SIGMA_RAD),
+                Vector3::y() * (lean(&(p.rotation * up)) + angle * lean_sigma),
             );
-            let along: f64 = StandardNormal.sample(slip);
+            let along: f64 = StandardNormal.sample(slip_rng);
             Isometry3::from_parts(
                 nalgebra::Translation3::from(
-                    p.translation.vector + Vector3::z() * (along * SQUEEZE_SLIP_SIGMA_M),
+                    p.translation.vector + Vector3::z() * (along * slip_sigma),
                 ),
                 tilt * p.rotation,
             )
@@ -1102,12 +1067,14 @@ pub(super) fn squeeze(
                     .map_err(|e| ExecError::Internal(e.to_string()))?
                 }
             };
+            let gripper = &ctx.description.gripper;
+            let residuals = (gripper.squeeze_lean_sigma_rad, gripper.squeeze_slip_sigma_m);
             let mut slip = ctx.side_rng();
-            let particles = with_squeeze_residuals(particles, &mut ctx.rng, &mut slip)
+            let particles = with_squeeze_residuals(particles, residuals, &mut ctx.rng, &mut slip)
                 .map_err(|e| ExecError::Internal(e.to_string()))?;
             log.approximations.push(format!(
-                "{name}: the jaws stand it up between them: its lean towards a pad before the squeeze is replaced by a zero-mean one of σ {:.1} mrad, the same for every part (in the sim it depends on the part and on which pad pushed it)",
-                SQUEEZE_TILT_SIGMA_RAD * 1e3
+                "{name}: the jaws stand it up between them: its lean towards a pad before the squeeze is replaced by a zero-mean one of σ {:.2} mrad (the cell's `gripper.squeeze_lean_sigma_rad`), the same for every part",
+                residuals.0 * 1e3
             ));
             ctx.store.set(
                 &name,
@@ -1390,11 +1357,12 @@ mod tests {
 
     /// The squeeze stands a held part up between the jaws: whatever it
     /// leaned towards a pad before (3 mrad σ here) is replaced by a lean
-    /// of σ `SQUEEZE_TILT_SIGMA_RAD` that does not depend on it (4 000
-    /// particles: σ within 5 %, the correlation within 0.1: 4.5 and 6
-    /// standard errors); its lean along the pads and its place across the
-    /// jaws and along them are kept exactly; a particle turned 60° about
-    /// its up axis (another mode of a hexagon) is stood up the same way.
+    /// of the cell's σ that does not depend on it (4 000 particles: σ
+    /// within 5 %, the correlation within 0.1: 4.5 and 6 standard errors);
+    /// its lean along the pads and its place across the jaws and along them
+    /// are kept exactly, and it slips along the pads by the cell's σ (within
+    /// 5 %); a particle turned 60° about its up axis (another mode of a
+    /// hexagon) is stood up the same way.
     #[test]
     fn the_squeeze_stands_the_part_up_between_the_jaws() {
         let upright = UnitQuaternion::from_scaled_axis(Vector3::x() * std::f64::consts::PI)
@@ -1419,10 +1387,17 @@ mod tests {
         poses.push(turned);
         let up = part_up(&upright);
         assert_eq!(up, Vector3::z());
+        let gripper = CellDescription::builtin().gripper;
+        let (sigma, slip_sigma) = (gripper.squeeze_lean_sigma_rad, gripper.squeeze_slip_sigma_m);
         let mut rng = rand::rngs::StdRng::seed_from_u64(9);
         let mut slip = rand::rngs::StdRng::seed_from_u64(10);
-        let after = with_squeeze_residuals(Particles::uniform(poses.clone()), &mut rng, &mut slip)
-            .expect("particles");
+        let after = with_squeeze_residuals(
+            Particles::uniform(poses.clone()),
+            (sigma, slip_sigma),
+            &mut rng,
+            &mut slip,
+        )
+        .expect("particles");
         let leans = |p: &[Isometry3<f64>]| -> Vec<f64> {
             p[..4000].iter().map(|q| lean(&(q.rotation * up))).collect()
         };
@@ -1434,8 +1409,8 @@ mod tests {
         let (vb, va) = (var(&before, mb), var(&now, ma));
         assert!(vb.sqrt() > 2.5e-3, "the prior leans: {}", vb.sqrt());
         assert!(
-            (va.sqrt() / SQUEEZE_TILT_SIGMA_RAD - 1.0).abs() < 0.05,
-            "{} against {SQUEEZE_TILT_SIGMA_RAD}",
+            (va.sqrt() / sigma - 1.0).abs() < 0.05,
+            "{} against {sigma}",
             va.sqrt()
         );
         let cov = before
@@ -1451,8 +1426,20 @@ mod tests {
             assert_eq!(a.translation.x, b.translation.x);
             assert_eq!(a.translation.y, b.translation.y);
         }
+        let slipped = after
+            .poses()
+            .iter()
+            .zip(&poses)
+            .map(|(a, b)| (a.translation.z - b.translation.z).powi(2))
+            .sum::<f64>()
+            / poses.len() as f64;
+        assert!(
+            (slipped.sqrt() / slip_sigma - 1.0).abs() < 0.05,
+            "{} against {slip_sigma}",
+            slipped.sqrt()
+        );
         let last = lean(&(after.poses()[4000].rotation * up));
-        assert!(last.abs() < 5.0 * SQUEEZE_TILT_SIGMA_RAD, "{last}");
+        assert!(last.abs() < 5.0 * sigma, "{last}");
     }
 
     #[test]
