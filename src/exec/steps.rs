@@ -264,11 +264,12 @@ fn resting(
 
 /// The squeeze's lean and slip on each held particle (gripper frame): the
 /// jaws take out the particle's lean towards a pad and leave one of σ
-/// `lean` (the cell's `gripper.squeeze_lean_sigma_rad`, from `rng`),
-/// turned about the part's own origin; it slips along the pads by σ `slip`
-/// (`gripper.squeeze_slip_sigma_m`, from `slip_rng`). The lean is that of
-/// the part's up axis: the axis of its frame nearest the belief's mean up
-/// (a turn of a symmetric part about it, one of its modes, leaves it).
+/// `lean_sigma` (the cell's `gripper.squeeze_lean_sigma_rad`, from `rng`),
+/// turned about the part's own origin; it slips along the pads by σ
+/// `slip_sigma` (`gripper.squeeze_slip_sigma_m`, from `slip_rng`). The
+/// lean is that of the part's up axis: the axis of its frame nearest the
+/// heaviest particle's up (a turn of a symmetric part about it, one of its
+/// modes, leaves it).
 fn with_squeeze_residuals(
     particles: Particles,
     (lean_sigma, slip_sigma): (f64, f64),
@@ -276,7 +277,17 @@ fn with_squeeze_residuals(
     slip_rng: &mut rand::rngs::StdRng,
 ) -> Result<Particles, crate::belief::BeliefError> {
     use rand_distr::{Distribution, StandardNormal};
-    let up = part_up(&particles.fit_gaussian()?.mean().rotation);
+    let heaviest = particles
+        .weights()
+        .log_values()
+        .iter()
+        .enumerate()
+        .max_by(|a, b| a.1.total_cmp(b.1))
+        .map_or(0, |(i, _)| i);
+    let up = particles
+        .poses()
+        .get(heaviest)
+        .map_or(Vector3::z(), |p| part_up(&p.rotation));
     let poses = particles
         .poses()
         .iter()
