@@ -343,7 +343,7 @@ pub struct GripperDescription {
 /// weight moves from the table to the pads, and the part ends at one of
 /// two leans, by which pad pushed it first (the same to 0.1 mrad after 300
 /// steps). The lean is the contacts' give: with `[sim] contact_hz` at 400
-/// the stack's boxes lean 5.2 mrad; at 1 500 (12 or 24 substeps) 0.08–0.23
+/// the stack's boxes lean 5.2 mrad; at 1 500 (12 or 24 substeps) 0.03–0.23
 /// mrad, the prism's too, one way whichever pad pushes (3 seeds each).
 /// It depends on the part in a way no model here has, so the belief takes
 /// a zero-mean lean the same for every part; 1 mrad is about the four
@@ -1064,21 +1064,30 @@ mod tests {
         assert!(CellDescription::from_toml(text, "c.toml").is_err());
     }
 
+    /// The built-in description with the lines starting `drop` taken out
+    /// and `line` put first in `section`, parsed.
+    fn builtin_with(
+        section: &str,
+        drop: &str,
+        line: &str,
+    ) -> Result<CellDescription, DescriptionError> {
+        let text: String = include_str!("../../tasks/cells/builtin.toml")
+            .lines()
+            .filter(|l| !l.starts_with(drop))
+            .map(|l| {
+                if l == section {
+                    format!("{section}\n{line}")
+                } else {
+                    format!("{l}\n")
+                }
+            })
+            .collect();
+        CellDescription::from_toml(&text, "c.toml")
+    }
+
     #[test]
     fn the_arm_rests_a_tenth_of_a_second_unless_told_and_never_less_than_zero() {
-        // The built-in description, its own rest line taken out.
-        let builtin = include_str!("../../tasks/cells/builtin.toml");
-        let rest = |line: &str| {
-            let text: String = builtin
-                .lines()
-                .filter(|l| !l.starts_with("settle_s"))
-                .map(|l| match l {
-                    "[robot]" => format!("[robot]\n{line}"),
-                    _ => format!("{l}\n"),
-                })
-                .collect();
-            CellDescription::from_toml(&text, "c.toml").map(|c| c.robot.settle_s)
-        };
+        let rest = |line: &str| builtin_with("[robot]", "settle_s", line).map(|c| c.robot.settle_s);
         assert_eq!(rest("").expect("valid"), 0.1);
         assert_eq!(rest("settle_s = 0.02\n").expect("valid"), 0.02);
         let error = rest("settle_s = -0.1\n").expect_err("refused");
@@ -1095,17 +1104,7 @@ mod tests {
                 .gripper
                 .squeeze_lean_sigma_rad
         );
-        let gripper = |line: &str| {
-            let text: String = builtin
-                .lines()
-                .filter(|l| !l.starts_with("squeeze_"))
-                .map(|l| match l {
-                    "[gripper]" => format!("[gripper]\n{line}"),
-                    _ => format!("{l}\n"),
-                })
-                .collect();
-            CellDescription::from_toml(&text, "c.toml").map(|c| c.gripper)
-        };
+        let gripper = |line: &str| builtin_with("[gripper]", "squeeze_", line).map(|c| c.gripper);
         let unsaid = gripper("").expect("valid");
         assert_eq!(unsaid.squeeze_lean_sigma_rad, 1e-3);
         assert_eq!(unsaid.squeeze_slip_sigma_m, 21e-6);
