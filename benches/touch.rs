@@ -1,12 +1,19 @@
 //! Benchmark of touch localization (divan): six touches on three faces of
 //! a 60 × 40 × 30 mm box, and on four faces of the hexagonal prism of
-//! `tasks/parts/` as a mesh of 4 448 triangles (each facet split in four
-//! three times over), σ_p 10 µm, from a 5 mm / 5° prior, the Scaling
-//! Series and its polish into 2 000 posterior particles. Run
-//! `cargo bench --bench touch` (target ≤ 200 ms on one core:
-//! `RAYON_NUM_THREADS=1`). Measured on the 2-core CI machine (medians of
-//! 100): the box 102–119 ms, the mesh 197–229 ms, the same binary an hour
-//! apart: the mesh is at the target, not under it beyond doubt.
+//! `tasks/parts/` as a mesh of 17 792 triangles (its 278 facets each split
+//! in four three times over), σ_p 10 µm, from a 5 mm / 5° prior, the
+//! Scaling Series and its polish into 2 000 posterior particles. Run
+//! `cargo bench --bench touch` (target ≤ 200 ms for 5 000 triangles on one
+//! core: `RAYON_NUM_THREADS=1`). A mesh's distance is found among its
+//! planar faces and their creases, so the triangles' count hardly shows
+//! (split once more, 71 168 triangles: the same time to the noise).
+//! On the 2-core machine, 100 samples a run (the times come in two
+//! clusters, run to run): the box 91–115 ms median; the mesh, over ten
+//! runs, 138–197 ms median and 127–141 ms fastest, against 166–215 ms and
+//! 156–165 ms over seven runs of the binary before the likelihood stopped
+//! looking for surfaces beyond its outlier distance (the same beliefs to
+//! the bit).
+//! (Until then this bench was named for 4 448 triangles: it had 17 792.)
 
 use divan::{Bencher, black_box};
 use nalgebra::{Isometry3, Matrix6, Point3, Translation3, Unit, UnitQuaternion, Vector3, Vector6};
@@ -78,8 +85,9 @@ fn fine_hexagon(times: usize) -> Mesh {
 }
 
 #[divan::bench]
-fn six_touches_six_dof_on_a_4448_triangle_mesh(bencher: Bencher) {
+fn six_touches_six_dof_on_a_17792_triangle_mesh(bencher: Bencher) {
     let mesh = Arc::new(fine_hexagon(3));
+    assert_eq!(mesh.triangles().len(), 17_792);
     let model = ProximityModel {
         shape: TouchShape::Mesh(Arc::new(TouchMesh::new(mesh))),
         tip_radius: 0.003,

@@ -376,6 +376,61 @@ fn the_mesh_model_of_a_box_is_the_box_model() {
     }
 }
 
+/// On a mesh the likelihood does not look for a surface beyond where a
+/// reading's term is the outlier's: its value is the exact one to the bit,
+/// at poses near and far and at every temper the series uses.
+#[test]
+fn the_likelihood_on_a_mesh_is_exact_though_it_skips_far_surfaces() {
+    let model = the_hexagon().model;
+    let cap = model.outlier_distance * model.outlier_distance;
+    let mut rng = StdRng::seed_from_u64(11);
+    let (mut near, mut far) = (0, 0);
+    for _ in 0..400 {
+        // A contact on the top, a flat or the bore's wall (with its
+        // normal), judged at a pose up to some millimetres and degrees off.
+        let angle = rng.random::<f64>() * std::f64::consts::TAU;
+        let (p, n) = match rng.random::<u32>() % 3 {
+            0 => (Vector3::new(0.01, -0.005, 0.03), Vector3::z()),
+            1 => {
+                let n = Vector3::new(angle.cos(), angle.sin(), 0.0);
+                (n * 0.0225 + Vector3::z() * -0.02, -n)
+            }
+            _ => {
+                let a = (angle / std::f64::consts::FRAC_PI_3).floor() * std::f64::consts::FRAC_PI_3
+                    + std::f64::consts::FRAC_PI_6;
+                let n = Vector3::new(a.cos(), a.sin(), 0.0);
+                (n * 0.02 + Vector3::z() * 0.01, n)
+            }
+        };
+        let centre = Point3::from(p + n * model.tip_radius);
+        let read_normal = Unit::new_normalize(n + normal(&mut rng) * 0.05);
+        let reading = TouchReading::Contact {
+            centre,
+            normal: read_normal,
+        };
+        let scale = [1e-5, 1e-4, 1e-3, 5e-3][(rng.random::<u32>() % 4) as usize];
+        let pose = Isometry3::from_parts(
+            Translation3::from(normal(&mut rng) * scale),
+            UnitQuaternion::from_scaled_axis(normal(&mut rng) * (scale * 10.0)),
+        );
+        for tau in [1.0, 30.0, 1e4] {
+            let (_, d2) = model.contact_distance2(&pose, &centre, &read_normal);
+            let (a, b) = (-d2 / (2.0 * tau), -cap / (2.0 * tau));
+            let m = a.max(b);
+            let want = m + ((a - m).exp() + (b - m).exp()).ln();
+            let got = model.log_likelihood(&pose, &[reading], tau);
+            assert_eq!(got.to_bits(), want.to_bits(), "D² {d2} at τ {tau}");
+            if d2 > cap + 76.0 * tau {
+                far += 1;
+            } else {
+                near += 1;
+            }
+        }
+    }
+    // Both ways are taken: surfaces skipped and surfaces found.
+    assert!(near > 200 && far > 200, "near {near}, far {far}");
+}
+
 /// One contact 10 mm off among twelve, at each position in turn: it is
 /// outvoted (the estimate within tolerance), or the touches are reported
 /// contradictory, or at worst the belief is broad enough to hold the

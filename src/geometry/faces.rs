@@ -374,6 +374,20 @@ impl PlanarFaces {
     /// face split into many triangles costs no more than one. `None` when
     /// `p` is not finite.
     pub fn signed_distance(&self, p: &Vector3<f64>) -> Option<(f64, Vector3<f64>, usize)> {
+        self.signed_distance_within(p, f64::MAX)
+    }
+
+    /// [`PlanarFaces::signed_distance`] where the surface is less than
+    /// `limit` (m) from `p`; `None` where it is not (inside the solid or
+    /// out: it does not say) or `p` is not finite.
+    /// The search skips every face and crease at least `limit` away, so a
+    /// caller to whom a farther surface is as good as none (a likelihood
+    /// saturated at its outlier distance) pays only for the near ones.
+    pub fn signed_distance_within(
+        &self,
+        p: &Vector3<f64>,
+        limit: f64,
+    ) -> Option<(f64, Vector3<f64>, usize)> {
         let point = to_p(p);
         let aabb = |node: &parry3d_f64::partitioning::BvhNode, _| {
             node.aabb().distance_to_local_point(point, true)
@@ -382,7 +396,7 @@ impl PlanarFaces {
         // The faces, those whose nearest point is on their outline weighed
         // by a lower bound: if a face's inside wins, every other face is at
         // least as far and the answer is exact.
-        let (first, (_, inside)) = self.bvh.find_best(f64::MAX, aabb, |leaf, best| {
+        let (first, (_, inside)) = self.bvh.find_best(limit, aabb, |leaf, best| {
             self.faces.get(leaf as usize)?.distance_within(p, best)
         })?;
         if inside {
@@ -390,12 +404,12 @@ impl PlanarFaces {
             return Some((height(f), self.faces[f].normal, f));
         }
         // Else the nearest crease, unless a face's inside is nearer still.
-        let crease = self.crease_bvh.find_best(f64::MAX, aabb, |leaf, _| {
+        let crease = self.crease_bvh.find_best(limit, aabb, |leaf, _| {
             let [a, b] = self.creases.get(leaf as usize)?.ends;
             let t = segment_parameter(p, &a, &b);
             Some(((p - (a + (b - a) * t)).norm(), t))
         });
-        let bound = crease.map_or(f64::MAX, |(_, (d, _))| d);
+        let bound = crease.map_or(limit, |(_, (d, _))| d);
         let over = self.bvh.find_best(bound, aabb, |leaf, best| {
             match self.faces.get(leaf as usize)?.distance_within(p, best)? {
                 (d, true) => Some(d),
@@ -696,6 +710,17 @@ mod tests {
                     (normal - gradient).norm() < 1e-4,
                     "{p:?}: {normal:?} against {gradient:?}"
                 );
+                // Bounded, the same answer where the surface is nearer
+                // than the limit, none where it is not.
+                for limit in [0.5e-3, 3e-3, 10e-3] {
+                    match faces.signed_distance_within(&p, limit) {
+                        Some(near) => {
+                            assert!(want.abs() < limit, "{p:?}: {want} found past {limit}");
+                            assert_eq!(near, (distance, normal, face), "{p:?} within {limit}");
+                        }
+                        None => assert!(want.abs() >= limit, "{p:?}: {want} missed within {limit}"),
+                    }
+                }
                 let on = faces.face_of_triangle(triangle).expect("a face");
                 inside += usize::from(distance < 0.0);
                 if (faces.faces()[face].normal - gradient).norm() < 1e-9 {

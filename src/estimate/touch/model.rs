@@ -89,6 +89,21 @@ impl TouchMesh {
         (distance, gradient, face)
     }
 
+    /// [`TouchMesh::signed_distance`] where the surface is less than
+    /// `limit` (m) from `c`; `None` where it is not, which does not say on
+    /// which side of it `c` is. A point that is not finite gets the
+    /// triangles' answer, as there.
+    pub fn signed_distance_within(
+        &self,
+        c: &Vector3<f64>,
+        limit: f64,
+    ) -> Option<(f64, Vector3<f64>, usize)> {
+        if !c.iter().all(|v| v.is_finite()) {
+            return Some(self.signed_distance(c));
+        }
+        self.faces.signed_distance_within(c, limit)
+    }
+
     /// The planar faces.
     pub fn faces(&self) -> &[PlanarFace] {
         self.faces.faces()
@@ -337,7 +352,16 @@ impl ProximityModel {
         c: &Vector3<f64>,
         n: &Vector3<f64>,
     ) -> (usize, f64, [f64; 4]) {
-        let (distance, gradient, face) = mesh.signed_distance(c);
+        Self::mesh_residuals(model, mesh.signed_distance(c), n)
+    }
+
+    /// A contact's residuals against the surface's nearest point, given as
+    /// its signed distance, the gradient there and its face.
+    fn mesh_residuals(
+        model: &ProximityModel,
+        (distance, gradient, face): (f64, Vector3<f64>, usize),
+        n: &Vector3<f64>,
+    ) -> (usize, f64, [f64; 4]) {
         let dn = n - gradient;
         let r = [
             (distance - model.tip_radius) / model.sigma_position,
@@ -485,6 +509,32 @@ impl ProximityModel {
         farthest.max(depth(0.5 * (lo + hi))).max(0.0)
     }
 
+    /// `D²` of one reading at `pose` where it is below `limit2`; where it
+    /// is not, `D²` or anything at least `limit2` (infinity). A contact
+    /// with a mesh is where this saves: a surface farther than the tip's
+    /// radius plus `√limit2` σ of position is not searched for, whatever
+    /// the normals say, since the position's term alone reaches `limit2`.
+    fn reading_distance2_below(
+        &self,
+        pose: &Isometry3<f64>,
+        reading: &TouchReading,
+        limit2: f64,
+    ) -> f64 {
+        match (&self.shape, reading) {
+            (TouchShape::Mesh(mesh), TouchReading::Contact { centre, normal }) => {
+                let inverse = pose.inverse();
+                let c = (inverse * centre).coords;
+                let n = inverse.rotation * normal.into_inner();
+                let reach = self.tip_radius + self.sigma_position * limit2.sqrt();
+                mesh.signed_distance_within(&c, reach)
+                    .map_or(f64::INFINITY, |nearest| {
+                        Self::mesh_residuals(self, nearest, &n).1
+                    })
+            }
+            _ => self.reading_distance2(pose, reading),
+        }
+    }
+
     /// `D²` of one reading at `pose`.
     pub(super) fn reading_distance2(&self, pose: &Isometry3<f64>, reading: &TouchReading) -> f64 {
         match reading {
@@ -554,10 +604,14 @@ impl ProximityModel {
         tau: f64,
     ) -> f64 {
         let cap = self.outlier_distance * self.outlier_distance;
+        // Beyond this a reading's term is the outlier's to the last bit:
+        // e^{-38} is below half an ulp of 1, so ln(e^{-(D²-cap)/2τ} + 1)
+        // rounds to 0, and the distance need not be known.
+        let limit2 = cap + 2.0 * tau * SATURATED_NATS;
         readings
             .iter()
             .map(|reading| {
-                let d2 = self.reading_distance2(pose, reading);
+                let d2 = self.reading_distance2_below(pose, reading, limit2);
                 log_add_exp(-d2 / (2.0 * tau), -cap / (2.0 * tau))
             })
             .sum()
@@ -612,6 +666,10 @@ pub(super) fn upper_tail(s: f64) -> f64 {
     let tail = 0.5 * erfc;
     if s >= 0.0 { tail } else { 1.0 - tail }
 }
+
+/// How far (nats) below the outlier's term a reading's inlier term is lost
+/// in rounding: `1 + e^{-38}` is `1` in f64.
+const SATURATED_NATS: f64 = 38.0;
 
 pub(super) fn log_add_exp(a: f64, b: f64) -> f64 {
     let m = a.max(b);
