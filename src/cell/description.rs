@@ -342,9 +342,15 @@ pub struct GripperDescription {
 /// the part's weight (31.7 µm for the stack's 160 g boxes at 50 kN/m): the
 /// weight moves from the table to the pads, and the part ends at one of
 /// two leans, by which pad pushed it first (the same to 0.1 mrad after 300
-/// steps). The lean is the contacts' give: with `[sim] contact_hz` at 400
-/// the stack's boxes lean 5.2 mrad; at 1 500 (12 or 24 substeps) 0.03–0.23
-/// mrad, the prism's too, one way whichever pad pushes (3 seeds each).
+/// steps). Its size is the contacts' give: with `[sim] contact_hz` at 400
+/// the stack's boxes lean 5.2 mrad (3 seeds); at 1 500 (12 substeps) the
+/// boxes +0.20 ± 0.07 or −0.14 ± 0.03 (20 seeds of `stack`) and the prism
+/// +0.37 ± 0.14 or −0.19 ± 0.05 (12 of `hexagon`); with only the contacts
+/// between moving bodies (the pads') at 1 500, the boxes +0.30 or −0.20,
+/// `single_pin`'s +0.51 or −0.33, the prism +0.77 or −0.36 (20–40 seeds).
+/// Stiffer, every part leans less, but the prism still about twice as
+/// much as the boxes, by side as before: the softness sets the scale, not
+/// what differs between parts.
 /// It depends on the part in a way no model here has, so the belief takes
 /// a zero-mean lean the same for every part; 1 mrad is about the four
 /// parts' pooled RMS (1.10; 1.03, 1.53, 0.72, 0.96 each).
