@@ -472,18 +472,51 @@ pub fn uncertainty_to<R: Rng + ?Sized>(
     samples: usize,
     rng: &mut R,
 ) -> Result<PoseGaussian, RegistrationError> {
+    uncertainty_shared_to(points, half, estimate, camera, samples, rng).map(|(g, _)| g)
+}
+
+/// How a registration's error follows the camera's intrinsic calibration
+/// error, which is one error of the camera, common to every cloud it takes:
+/// the pose's left perturbation `[ξ_R; ξ_t] ≈ J z + e`, `z` the
+/// calibration's error in its σ (focal x, focal y, principal x, principal
+/// y; a standard normal), `e` the registration's own (the depth noise),
+/// independent of any other's.
+#[derive(Debug, Clone, PartialEq)]
+pub struct IntrinsicsShare {
+    /// `J` (rad and m per σ).
+    pub jacobian: nalgebra::SMatrix<f64, 6, 4>,
+    /// The estimate with the covariance of `e` alone.
+    pub own: PoseGaussian,
+}
+
+/// [`uncertainty_to`] and the estimate's share of the camera's intrinsic
+/// error: the least-squares regression of each Monte Carlo draw's
+/// perturbation on the calibration error it was drawn with, and the
+/// covariance of what is left ([`IntrinsicsShare`]). The draws are the
+/// same, in the same order, as [`uncertainty_to`]'s.
+pub fn uncertainty_shared_to<R: Rng + ?Sized>(
+    points: &[Point3<f64>],
+    half: &dyn Surface,
+    estimate: &Isometry3<f64>,
+    camera: &CameraModel,
+    samples: usize,
+    rng: &mut R,
+) -> Result<(PoseGaussian, IntrinsicsShare), RegistrationError> {
+    use nalgebra::{Matrix4, SMatrix, Vector4};
     let samples = samples.max(2);
     let (mut cov_rot, mut cov_trans) = (Matrix3::zeros(), Matrix3::zeros());
     let mut used = 0usize;
+    let mut drawn: Vec<(Vector6<f64>, Vector4<f64>)> = Vec::with_capacity(samples);
     for _ in 0..samples {
         let mut normal = || rng.sample::<f64, _>(StandardNormal);
+        let z = Vector4::new(normal(), normal(), normal(), normal());
         let focal = [
-            camera.focal[0] + camera.focal_sigma[0] * normal(),
-            camera.focal[1] + camera.focal_sigma[1] * normal(),
+            camera.focal[0] + camera.focal_sigma[0] * z[0],
+            camera.focal[1] + camera.focal_sigma[1] * z[1],
         ];
         let principal = [
-            camera.principal[0] + camera.principal_sigma[0] * normal(),
-            camera.principal[1] + camera.principal_sigma[1] * normal(),
+            camera.principal[0] + camera.principal_sigma[0] * z[2],
+            camera.principal[1] + camera.principal_sigma[1] * z[3],
         ];
         let cloud: Vec<Point3<f64>> = points
             .iter()
@@ -505,11 +538,152 @@ pub fn uncertainty_to<R: Rng + ?Sized>(
         let (r, t) = left_perturbation(estimate, &fit.camera_from_part);
         cov_rot += r * r.transpose();
         cov_trans += t * t.transpose();
+        drawn.push((Vector6::new(r.x, r.y, r.z, t.x, t.y, t.z), z));
         used += 1;
     }
     if used < 2 {
         return Err(RegistrationError::Degenerate);
     }
-    PoseGaussian::new(*estimate, cov_rot / used as f64, cov_trans / used as f64)
-        .map_err(|_| RegistrationError::Degenerate)
+    let gaussian = PoseGaussian::new(*estimate, cov_rot / used as f64, cov_trans / used as f64)
+        .map_err(|_| RegistrationError::Degenerate)?;
+    // J = Σ ξ zᵀ (Σ z zᵀ)⁻¹ over the draws (no intercept: both are zero
+    // mean by construction); with fewer draws than unknowns, or a
+    // calibration stated exact, nothing is the camera's.
+    let (xz, zz) = drawn.iter().fold(
+        (SMatrix::<f64, 6, 4>::zeros(), Matrix4::zeros()),
+        |(xz, zz), (xi, z)| (xz + xi * z.transpose(), zz + z * z.transpose()),
+    );
+    let jacobian = if used > 8 {
+        zz.try_inverse().map_or_else(SMatrix::zeros, |inv| xz * inv)
+    } else {
+        SMatrix::zeros()
+    };
+    let (mut own_rot, mut own_trans) = (Matrix3::zeros(), Matrix3::zeros());
+    for (xi, z) in &drawn {
+        let e = xi - jacobian * z;
+        let (r, t) = (e.fixed_rows::<3>(0), e.fixed_rows::<3>(3));
+        own_rot += r * r.transpose();
+        own_trans += t * t.transpose();
+    }
+    // What is left may be no covariance the Gaussian takes (a camera with
+    // no depth noise): then the camera's share is not split off.
+    let share = match PoseGaussian::new(*estimate, own_rot / used as f64, own_trans / used as f64) {
+        Ok(own) => IntrinsicsShare { jacobian, own },
+        Err(_) => IntrinsicsShare {
+            jacobian: SMatrix::zeros(),
+            own: gaussian.clone(),
+        },
+    };
+    Ok((gaussian, share))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Vector4;
+    use rand::SeedableRng;
+    use rand::rngs::StdRng;
+
+    /// Points on the three faces of a box the camera sees (10 × 10 a face).
+    fn faces(truth: &Isometry3<f64>, half: &Vector3<f64>) -> Vec<Point3<f64>> {
+        let mut points = Vec::new();
+        for i in 0..10 {
+            for j in 0..10 {
+                let (a, b) = (
+                    f64::from(i) / 9.0 * 2.0 - 1.0,
+                    f64::from(j) / 9.0 * 2.0 - 1.0,
+                );
+                for q in [
+                    Vector3::new(-half.x, a * half.y, b * half.z),
+                    Vector3::new(a * half.x, -half.y, b * half.z),
+                    Vector3::new(a * half.x, b * half.y, -half.z),
+                ] {
+                    points.push(truth * Point3::from(q));
+                }
+            }
+        }
+        points
+    }
+
+    /// Two boxes 0.2 m apart, their clouds taken with one error of the
+    /// camera's calibration and each its own depth noise, registered: the
+    /// spread of their relative position is the one their shares of the
+    /// calibration error predict (NEES 3 for 3 within 0.5 over 300 trials,
+    /// 4 standard errors; 3.00 here), and far less than the marginals,
+    /// taken as independent, predict.
+    #[test]
+    fn two_clouds_of_one_camera_share_its_calibration_error() {
+        let camera = CameraModel {
+            focal: [1000.0; 2],
+            principal: [640.0, 512.0],
+            focal_sigma: [2.0; 2],
+            principal_sigma: [1.5; 2],
+            depth_sigma: 5e-4,
+        };
+        let half = Vector3::new(0.01, 0.025, 0.03);
+        let surface = BoxSurface(half);
+        let truths = [
+            Isometry3::new(Vector3::new(0.1, 0.05, 0.7), Vector3::new(0.5, 0.3, 0.2)),
+            Isometry3::new(Vector3::new(-0.1, 0.0, 0.75), Vector3::new(0.4, -0.3, 0.6)),
+        ];
+        let mut rng = StdRng::seed_from_u64(3);
+        let shares: Vec<(PoseGaussian, IntrinsicsShare)> = truths
+            .iter()
+            .map(|t| {
+                uncertainty_shared_to(&faces(t, &half), &surface, t, &camera, 300, &mut rng)
+                    .expect("registers")
+            })
+            .collect();
+        let trans = |g: &PoseGaussian| *g.cov_trans();
+        let jt = |s: &IntrinsicsShare| s.jacobian.fixed_rows::<3>(3).into_owned();
+        let dj = jt(&shares[0].1) - jt(&shares[1].1);
+        let joint = dj * dj.transpose() + trans(&shares[0].1.own) + trans(&shares[1].1.own);
+        let apart = trans(&shares[0].0) + trans(&shares[1].0);
+        let (joint_inv, apart_inv) = (
+            joint.try_inverse().expect("full rank"),
+            apart.try_inverse().expect("full rank"),
+        );
+        let mut normal = || rng.sample::<f64, _>(StandardNormal);
+        let (mut nees_joint, mut nees_apart) = (0.0, 0.0);
+        let trials = 300;
+        for _ in 0..trials {
+            // The calibration error of this camera, and the clouds it
+            // reports with its nominal calibration.
+            let z = Vector4::new(normal(), normal(), normal(), normal());
+            let (f, c) = (
+                [
+                    camera.focal[0] + camera.focal_sigma[0] * z[0],
+                    camera.focal[1] + camera.focal_sigma[1] * z[1],
+                ],
+                [
+                    camera.principal[0] + camera.principal_sigma[0] * z[2],
+                    camera.principal[1] + camera.principal_sigma[1] * z[3],
+                ],
+            );
+            let mut offsets = Vec::new();
+            for truth in &truths {
+                let cloud: Vec<Point3<f64>> = faces(truth, &half)
+                    .iter()
+                    .map(|p| {
+                        let (u, v) = (f[0] * p.x / p.z + c[0], f[1] * p.y / p.z + c[1]);
+                        let depth = p.z + camera.depth_sigma * p.z * p.z * normal();
+                        Point3::new(
+                            depth * (u - camera.principal[0]) / camera.focal[0],
+                            depth * (v - camera.principal[1]) / camera.focal[1],
+                            depth,
+                        )
+                    })
+                    .collect();
+                let fit = register_to(&cloud, &surface, truth).expect("registers");
+                offsets.push(left_perturbation(truth, &fit.camera_from_part).1);
+            }
+            let d = offsets[0] - offsets[1];
+            nees_joint += (d.transpose() * joint_inv * d)[0];
+            nees_apart += (d.transpose() * apart_inv * d)[0];
+        }
+        let (nees_joint, nees_apart) = (nees_joint / trials as f64, nees_apart / trials as f64);
+        assert!((nees_joint - 3.0).abs() < 0.5, "joint NEES {nees_joint}");
+        // (0.88 here: the independent marginals hold the calibration twice.)
+        assert!(nees_apart < 1.5, "independent NEES {nees_apart}");
+    }
 }

@@ -6,7 +6,8 @@
 //! truth when it knows it.
 
 use super::store::{
-    CameraDraws, CameraLink, Frame, PartBelief, Representation, jointly_with_camera, table_draws,
+    CameraDraws, CameraLink, Frame, PartBelief, Representation, Shared, intrinsics_draws,
+    jointly_with_camera, table_draws,
 };
 use super::trace::{RelativeRecord, SigmaRecord};
 use super::{Context, Stop};
@@ -187,22 +188,16 @@ fn joint(
     let (first, second) = if swap { (b, a) } else { (a, b) };
     let drawn = in_base(ctx, first, tool, rng);
     let joint_second = match &drawn.cameras {
-        Some(CameraDraws {
-            camera,
-            base_from_camera,
-            tables,
-        }) if !ctx.config.independent => {
-            jointly_with_camera(second, camera, base_from_camera, tables.as_deref(), rng).map(
-                |poses| {
-                    let how = match tables {
-                        Some(_) if stands_on_table(second) || keeps_tables(second) => {
-                            format!("jointly through `{camera}` and the table")
-                        }
-                        _ => format!("jointly through `{camera}`"),
-                    };
-                    (poses, how)
-                },
-            )
+        Some(draws @ CameraDraws { camera, tables, .. }) if !ctx.config.independent => {
+            jointly_with_camera(second, camera, draws.shared(), rng).map(|poses| {
+                let how = match tables {
+                    Some(_) if stands_on_table(second) || keeps_tables(second) => {
+                        format!("jointly through `{camera}` and the table")
+                    }
+                    _ => format!("jointly through `{camera}`"),
+                };
+                (poses, how)
+            })
         }
         _ => None,
     };
@@ -213,11 +208,19 @@ fn joint(
                 Ok(pose) => {
                     let cameras = pose.sample(n, rng);
                     let tables = table_draws(ctx.description.table.as_ref(), n, rng);
+                    // The camera's calibration error too, when an estimate
+                    // of either has a share of it.
+                    let intrinsics = (shares_intrinsics(first) || shares_intrinsics(second))
+                        .then(|| intrinsics_draws(n, rng));
                     let on_table =
                         tables.is_some() && stands_on_table(first) && stands_on_table(second);
-                    let through = |part, rng: &mut StdRng| {
-                        jointly_with_camera(part, &camera, &cameras, tables.as_deref(), rng)
+                    let shared = Shared {
+                        base_from_camera: &cameras,
+                        tables: tables.as_deref(),
+                        intrinsics: intrinsics.as_deref(),
                     };
+                    let through =
+                        |part, rng: &mut StdRng| jointly_with_camera(part, &camera, shared, rng);
                     match (through(first, rng), through(second, rng)) {
                         (Some(f), Some(s)) if on_table => (
                             f,
@@ -334,6 +337,20 @@ fn keeps_tables(belief: &PartBelief) -> bool {
         belief.link,
         Some(CameraLink::Drawn {
             tables: Some(_),
+            ..
+        })
+    )
+}
+
+/// Whether a part's belief has a share of its camera's intrinsic error.
+fn shares_intrinsics(p: &PartBelief) -> bool {
+    matches!(
+        &p.link,
+        Some(CameraLink::Located {
+            intrinsics: Some(_),
+            ..
+        }) | Some(CameraLink::Drawn {
+            intrinsics: Some(_),
             ..
         })
     )

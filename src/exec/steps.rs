@@ -4,7 +4,7 @@
 //! fault ends the step at once.
 
 use super::store::{
-    CameraLink, Frame, PartBelief, Representation, Seat, StepLog, jointly_with_camera,
+    CameraLink, Frame, PartBelief, Representation, Seat, Shared, StepLog, jointly_with_camera,
     through_camera,
 };
 use super::trace::StepOutcome;
@@ -14,7 +14,7 @@ use crate::cell::{CellError, GripOutcome, Observation, PartGeometry};
 use crate::check::PartShape;
 use crate::estimate::camera::{
     BoxSurface, CameraModel, Surface, register_resting, register_to, register_without_prior,
-    uncertainty_to,
+    uncertainty_shared_to,
 };
 use crate::estimate::grasp::{self as grasp_filter, GraspUpdate, SqueezeKind, SqueezeModel};
 use crate::estimate::handeye::{self, HandEyeNoise};
@@ -69,13 +69,13 @@ pub(super) fn locate(
         _ => None,
     });
     let observation = ctx.cell(|c, _| c.observe(camera, &geometry, hint.as_ref()))?;
-    let camera_from_part = match observation {
+    let (camera_from_part, intrinsics) = match observation {
         Observation::Pose {
             camera_from_part,
             cov_rot,
             cov_trans,
         } => match PoseGaussian::new(camera_from_part, cov_rot, cov_trans) {
-            Ok(g) => g,
+            Ok(g) => (g, None),
             Err(error) => {
                 return Err(Stop::Fault(CellError::Device {
                     message: format!("the camera reported an invalid pose estimate: {error}"),
@@ -125,7 +125,7 @@ pub(super) fn locate(
                 depth_sigma,
             };
             let estimate = fit.and_then(|fit| {
-                let belief = uncertainty_to(
+                let belief = uncertainty_shared_to(
                     &points_in_camera,
                     surface,
                     &fit.camera_from_part,
@@ -137,7 +137,7 @@ pub(super) fn locate(
                 Ok((fit, belief))
             });
             match estimate {
-                Ok((fit, belief)) => {
+                Ok((fit, (belief, share))) => {
                     out.record.point_cloud = Some(PointCloudRecord {
                         points: points_in_camera.len(),
                         rms_m: fit.rms,
@@ -154,7 +154,15 @@ pub(super) fn locate(
                         },
                         fit.rms * 1e3
                     ));
-                    belief
+                    // The calibration's error is the camera's, one for
+                    // every cloud it takes: the parts it locates share it.
+                    let from_calibration = share.jacobian.norm();
+                    if from_calibration > 0.0 {
+                        out.log.approximations.push(format!(
+                            "{name}: its error from the camera's intrinsic calibration (linear in it, regressed on the draws) shared with every part the camera locates"
+                        ));
+                    }
+                    (belief, (from_calibration > 0.0).then(|| Box::new(share)))
                 }
                 Err(error) => {
                     return Ok(StepOutcome::MeasurementInconsistent {
@@ -209,6 +217,7 @@ pub(super) fn locate(
             link: Some(CameraLink::Located {
                 camera: camera.to_string(),
                 camera_from_part,
+                intrinsics,
                 rest: rest.map(Box::new),
             }),
             robot: None,
@@ -566,20 +575,10 @@ pub(super) fn support_draws(
     if let Some(draws) = seat.target_draws.clone().filter(|d| d.len() == n) {
         return (draws, SupportSource::Seated);
     }
-    if let Some(CameraLink::Drawn {
-        camera,
-        base_from_camera,
-        tables,
-    }) = link
-        && base_from_camera.len() == n
+    if let Some((camera, shared)) = link.and_then(CameraLink::drawn)
+        && shared.base_from_camera.len() == n
         && !ctx.config.independent
-        && let Some(draws) = jointly_with_camera(
-            support,
-            camera,
-            base_from_camera,
-            tables.as_deref().filter(|t| t.len() == n),
-            &mut ctx.rng,
-        )
+        && let Some(draws) = jointly_with_camera(support, camera, shared, &mut ctx.rng)
     {
         return (draws, SupportSource::SharedCamera);
     }
@@ -916,27 +915,40 @@ pub(super) fn squeeze(
                 Some(CameraLink::Located {
                     camera,
                     camera_from_part,
+                    intrinsics,
                     rest,
                 }),
-            ) => Some((camera.clone(), camera_from_part.clone(), rest.clone())),
+            ) => Some((
+                camera.clone(),
+                camera_from_part.clone(),
+                intrinsics.clone(),
+                rest.clone(),
+            )),
             _ => None,
         });
     let mut kept_errors = None;
     let (in_base, camera_draws) = match located_by {
-        Some((camera, camera_from_part, rest)) => {
+        Some((camera, camera_from_part, intrinsics, rest)) => {
             let cameras = ctx.camera_full(&camera)?.sample(particles, &mut ctx.rng);
             // Standing on the table, each particle keeps the table's
-            // error it was drawn with, as it keeps the camera's.
-            let (poses, tables) = through_camera(
-                &cameras,
-                None,
+            // error it was drawn with, as it keeps the camera's (and the
+            // camera's calibration error, when its estimate shares it).
+            let drawn = through_camera(
+                Shared::cameras(&cameras),
                 ctx.description.table.as_ref(),
                 &camera_from_part,
+                intrinsics.as_deref(),
                 rest.as_deref(),
                 &mut ctx.rng,
             );
+            let (poses, tables) = (drawn.poses, drawn.tables);
             log.conversions.push(format!(
-                "{name}: Gaussian -> {particles} particles, drawn through `{camera}` (its pose error kept per particle{})",
+                "{name}: Gaussian -> {particles} particles, drawn through `{camera}` (its pose error kept per particle{}{})",
+                if drawn.intrinsics.is_some() {
+                    ", and its calibration's"
+                } else {
+                    ""
+                },
                 if tables.is_some() { ", and the table's" } else { "" }
             ));
             (
@@ -945,6 +957,7 @@ pub(super) fn squeeze(
                     camera,
                     base_from_camera: cameras,
                     tables,
+                    intrinsics: drawn.intrinsics,
                 }),
             )
         }
@@ -1202,6 +1215,7 @@ mod tests {
             link: Some(CameraLink::Located {
                 camera: "camera".into(),
                 camera_from_part: seen,
+                intrinsics: None,
                 rest: None,
             }),
             ..PartBelief::new(Frame::Base, Representation::Gaussian(located()))
@@ -1210,6 +1224,7 @@ mod tests {
             camera: "camera".into(),
             base_from_camera: cameras.clone(),
             tables: None,
+            intrinsics: None,
         };
         let own: Vec<Isometry3<f64>> = (0..n)
             .map(|i| Isometry3::translation(0.0, i as f64, 0.0))

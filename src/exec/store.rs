@@ -3,8 +3,9 @@
 //! particles recorded as they happen.
 
 use crate::belief::{FitConfig, FitReport, Fitted, Particles, PoseGaussian};
+use crate::estimate::camera::IntrinsicsShare;
 use crate::estimate::surface::{Rest, TableDraw};
-use nalgebra::Isometry3;
+use nalgebra::{Isometry3, Vector4};
 use rand::rngs::StdRng;
 use schemars::JsonSchema;
 use serde::Serialize;
@@ -42,6 +43,10 @@ pub enum CameraLink {
         camera: String,
         /// The camera's own estimate.
         camera_from_part: PoseGaussian,
+        /// Its share of the camera's intrinsic error, when the camera
+        /// reported a point cloud (its calibration is one error, common to
+        /// every cloud it takes).
+        intrinsics: Option<Box<IntrinsicsShare>>,
         /// The part resting on the table, which every draw through the
         /// camera is conditioned on.
         rest: Option<Box<Rest>>,
@@ -59,6 +64,9 @@ pub enum CameraLink {
         /// height and tilts they take from the table, and a part held since
         /// keeps that share in the hand.
         tables: Option<Vec<TableDraw>>,
+        /// The camera's intrinsic error each particle was drawn with (in
+        /// its σ), when the estimate it was drawn from had a share of it.
+        intrinsics: Option<Vec<Vector4<f64>>>,
     },
 }
 
@@ -73,15 +81,83 @@ impl CameraLink {
                 camera,
                 base_from_camera,
                 tables,
+                intrinsics,
             } => CameraLink::Drawn {
                 camera: camera.clone(),
                 base_from_camera: picks.iter().map(|&i| base_from_camera[i]).collect(),
                 tables: tables
                     .as_ref()
                     .map(|t| picks.iter().map(|&i| t[i]).collect()),
+                intrinsics: intrinsics
+                    .as_ref()
+                    .map(|z| picks.iter().map(|&i| z[i]).collect()),
             },
         }
     }
+
+    /// A drawn link's camera and its draws, as joint draws take them.
+    pub fn drawn(&self) -> Option<(&str, Shared<'_>)> {
+        match self {
+            CameraLink::Located { .. } => None,
+            CameraLink::Drawn {
+                camera,
+                base_from_camera,
+                tables,
+                intrinsics,
+            } => Some((
+                camera,
+                Shared {
+                    base_from_camera,
+                    tables: tables.as_deref(),
+                    intrinsics: intrinsics.as_deref(),
+                },
+            )),
+        }
+    }
+}
+
+/// The errors joint draws through one camera share, one of each per draw:
+/// the camera's pose, the table's error (when drawn), the camera's
+/// intrinsic error (when drawn).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Shared<'a> {
+    /// The camera's pose, one per draw.
+    pub base_from_camera: &'a [Isometry3<f64>],
+    /// The table's error, when drawn.
+    pub tables: Option<&'a [TableDraw]>,
+    /// The camera's intrinsic error (in its σ), when drawn.
+    pub intrinsics: Option<&'a [Vector4<f64>]>,
+}
+
+impl<'a> Shared<'a> {
+    /// The camera draws alone.
+    pub fn cameras(base_from_camera: &'a [Isometry3<f64>]) -> Shared<'a> {
+        Shared {
+            base_from_camera,
+            tables: None,
+            intrinsics: None,
+        }
+    }
+
+    /// The draws with the table's error and the intrinsic error dropped
+    /// where there is not one per draw.
+    pub fn checked(self) -> Shared<'a> {
+        let n = self.base_from_camera.len();
+        Shared {
+            base_from_camera: self.base_from_camera,
+            tables: self.tables.filter(|t| t.len() == n),
+            intrinsics: self.intrinsics.filter(|z| z.len() == n),
+        }
+    }
+}
+
+/// `n` draws of a camera's intrinsic error, in its σ.
+pub fn intrinsics_draws(n: usize, rng: &mut StdRng) -> Vec<Vector4<f64>> {
+    use rand::RngExt;
+    let mut normal = || rng.sample::<f64, _>(rand_distr::StandardNormal);
+    (0..n)
+        .map(|_| Vector4::new(normal(), normal(), normal(), normal()))
+        .collect()
 }
 
 /// One part's belief.
@@ -187,6 +263,7 @@ impl PartBelief {
                         camera,
                         base_from_camera,
                         tables,
+                        intrinsics,
                     }) if base_from_camera.len() == p.len() => Some(CameraDraws {
                         camera: camera.clone(),
                         base_from_camera: picks.iter().map(|&i| base_from_camera[i]).collect(),
@@ -194,6 +271,10 @@ impl PartBelief {
                             .as_ref()
                             .filter(|t| t.len() == p.len())
                             .map(|t| picks.iter().map(|&i| t[i]).collect()),
+                        intrinsics: intrinsics
+                            .as_ref()
+                            .filter(|z| z.len() == p.len())
+                            .map(|z| picks.iter().map(|&i| z[i]).collect()),
                     }),
                     _ => None,
                 };
@@ -222,6 +303,19 @@ pub struct CameraDraws {
     pub base_from_camera: Vec<Isometry3<f64>>,
     /// The table's error of each, when the belief keeps it.
     pub tables: Option<Vec<TableDraw>>,
+    /// The camera's intrinsic error of each, when the belief keeps it.
+    pub intrinsics: Option<Vec<Vector4<f64>>>,
+}
+
+impl CameraDraws {
+    /// The draws, as joint draws take them.
+    pub fn shared(&self) -> Shared<'_> {
+        Shared {
+            base_from_camera: &self.base_from_camera,
+            tables: self.tables.as_deref(),
+            intrinsics: self.intrinsics.as_deref(),
+        }
+    }
 }
 
 /// One draw of the table's error, as the cell states the table.
@@ -253,22 +347,51 @@ pub fn table_draws(
 /// draw) or, without them, a fresh one: of the whole table when the cell
 /// states it (`table`), else of the plane under the part alone. Parts
 /// drawn with the same camera draws share the camera's pose error; with
-/// the same table draws, the table's as well. Returns the draws and, when
-/// they were conditioned on draws of the whole table, those.
+/// the same table draws, the table's as well. An estimate with a share of
+/// the camera's intrinsic error (`intrinsics`) is drawn as its share of
+/// each given draw of that error (fresh ones without them) and its own
+/// error: parts drawn with the same ones share the camera's calibration.
+/// Returns the draws and, when they were conditioned on draws of the whole
+/// table, those, and the intrinsic errors drawn with, when they were.
 pub fn through_camera(
-    base_from_camera: &[Isometry3<f64>],
-    tables: Option<&[TableDraw]>,
+    shared: Shared<'_>,
     table: Option<&crate::cell::description::TableDescription>,
     camera_from_part: &PoseGaussian,
+    intrinsics: Option<&IntrinsicsShare>,
     rest: Option<&Rest>,
     rng: &mut StdRng,
-) -> (Vec<Isometry3<f64>>, Option<Vec<TableDraw>>) {
-    let seen = camera_from_part.sample(base_from_camera.len(), rng);
+) -> Through {
+    let shared = shared.checked();
+    let (base_from_camera, tables) = (shared.base_from_camera, shared.tables);
+    let n = base_from_camera.len();
+    let (seen, errors) = match intrinsics {
+        None => (camera_from_part.sample(n, rng).poses().to_vec(), None),
+        Some(share) => {
+            let errors = shared
+                .intrinsics
+                .map_or_else(|| intrinsics_draws(n, rng), <[_]>::to_vec);
+            let own = share.own.sample(n, rng);
+            let seen = own
+                .poses()
+                .iter()
+                .zip(&errors)
+                .map(|(p, z)| {
+                    let xi = share.jacobian * z;
+                    crate::belief::left_perturbed(
+                        p,
+                        &nalgebra::Vector3::new(xi[0], xi[1], xi[2]),
+                        &nalgebra::Vector3::new(xi[3], xi[4], xi[5]),
+                    )
+                })
+                .collect();
+            (seen, Some(errors))
+        }
+    };
     let keeps = rest.is_some() && (tables.is_some() || table.is_some());
     let mut used = Vec::with_capacity(if keeps { base_from_camera.len() } else { 0 });
     let poses = base_from_camera
         .iter()
-        .zip(seen.poses())
+        .zip(&seen)
         .enumerate()
         .map(|(k, (c, p))| {
             let drawn = c * p;
@@ -286,10 +409,23 @@ pub fn through_camera(
             rest.condition_on_table(&drawn, &draw)
         })
         .collect();
-    (
+    Through {
         poses,
-        (keeps && used.len() == base_from_camera.len()).then_some(used),
-    )
+        tables: (keeps && used.len() == n).then_some(used),
+        intrinsics: errors,
+    }
+}
+
+/// Draws through a camera ([`through_camera`]) and the shared errors they
+/// were drawn with that were not given.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Through {
+    /// The poses.
+    pub poses: Vec<Isometry3<f64>>,
+    /// The table's error of each, when conditioned on the whole table.
+    pub tables: Option<Vec<TableDraw>>,
+    /// The camera's intrinsic error of each, when the estimate had a share.
+    pub intrinsics: Option<Vec<Vector4<f64>>>,
 }
 
 /// Where a part sits on another after an insertion: its face on the
@@ -337,45 +473,48 @@ pub struct Pinned {
 /// those axes. With the table's error each particle was drawn with
 /// (`own_tables`) and new draws of it (`tables`), the regression is on the
 /// camera's and the table's errors together (`ξ_C` then holds the table's
-/// height and two tilts too).
+/// height and two tilts too), and likewise with the camera's intrinsic
+/// error (four more).
 fn reanchored(
     p: &Particles,
-    own: &[Isometry3<f64>],
-    own_tables: Option<&[TableDraw]>,
-    base_from_camera: &[Isometry3<f64>],
-    tables: Option<&[TableDraw]>,
+    own: Shared<'_>,
+    new: Shared<'_>,
     rng: &mut StdRng,
 ) -> Vec<Isometry3<f64>> {
     use crate::belief::{left_perturbation, left_perturbed};
     use nalgebra::{DMatrix, DVector, Vector6};
-    let tables = match (own_tables, tables) {
-        (Some(own_t), Some(new_t))
-            if own_t.len() == own.len() && new_t.len() == base_from_camera.len() =>
-        {
-            Some((own_t, new_t))
-        }
-        _ => None,
-    };
-    let (part_ref, camera_ref) = (p.poses()[0], own[0]);
+    let base_from_camera = new.base_from_camera;
+    let tables = own.tables.zip(new.tables);
+    let intrinsics = own.intrinsics.zip(new.intrinsics);
+    let (part_ref, camera_ref) = (p.poses()[0], own.base_from_camera[0]);
     let tangent = |from: &Isometry3<f64>, to: &Isometry3<f64>| {
         let (r, t) = left_perturbation(from, to);
         Vector6::new(r.x, r.y, r.z, t.x, t.y, t.z)
     };
-    let source = |camera: &Isometry3<f64>, table: Option<&TableDraw>| {
+    let source = |camera: &Isometry3<f64>, table: Option<&TableDraw>, z: Option<&Vector4<f64>>| {
         let c = tangent(&camera_ref, camera);
-        match table {
-            Some(t) => {
-                DVector::from_iterator(9, c.iter().copied().chain([t.height, t.tilt.x, t.tilt.y]))
-            }
-            None => DVector::from_iterator(6, c.iter().copied()),
-        }
+        let table = table.map(|t| [t.height, t.tilt.x, t.tilt.y]);
+        let values: Vec<f64> = c
+            .iter()
+            .copied()
+            .chain(table.into_iter().flatten())
+            .chain(z.into_iter().flat_map(|z| z.iter().copied()))
+            .collect();
+        DVector::from_vec(values)
     };
     let w = p.weights().normalized();
     let xs: Vec<Vector6<f64>> = p.poses().iter().map(|x| tangent(&part_ref, x)).collect();
     let cs: Vec<DVector<f64>> = own
+        .base_from_camera
         .iter()
         .enumerate()
-        .map(|(k, c)| source(c, tables.map(|(t, _)| &t[k])))
+        .map(|(k, c)| {
+            source(
+                c,
+                tables.map(|(t, _)| &t[k]),
+                intrinsics.map(|(z, _)| &z[k]),
+            )
+        })
         .collect();
     let dim = cs[0].len();
     let x_bar = xs.iter().zip(&w).map(|(x, w)| x * *w).sum::<Vector6<f64>>();
@@ -401,7 +540,11 @@ fn reanchored(
         .zip(picks)
         .enumerate()
         .map(|(j, (camera, k))| {
-            let new = source(camera, tables.map(|(_, t)| &t[j]));
+            let new = source(
+                camera,
+                tables.map(|(_, t)| &t[j]),
+                intrinsics.map(|(_, z)| &z[j]),
+            );
             let shift = &a * (new - &cs[k]);
             let xi = xs[k] + Vector6::from_column_slice(shift.as_slice());
             left_perturbed(
@@ -419,33 +562,35 @@ fn reanchored(
 /// ([`through_camera`]) and, standing on the table, conditioned on it with
 /// the table draw of the same index when `tables` are given (fresh ones
 /// without them); particles drawn through the camera are re-anchored on
-/// them ([`reanchored`]). `None` when the target shares nothing with the
-/// camera.
+/// them ([`reanchored`]); with the camera's intrinsic errors as well when
+/// both have them (`shared.intrinsics`). `None` when the target shares
+/// nothing with the camera.
 pub fn jointly_with_camera(
     target: &PartBelief,
     camera: &str,
-    base_from_camera: &[Isometry3<f64>],
-    tables: Option<&[TableDraw]>,
+    shared: Shared<'_>,
     rng: &mut StdRng,
 ) -> Option<Vec<Isometry3<f64>>> {
+    let shared = shared.checked();
     match (&target.representation, &target.link) {
         (
             Representation::Gaussian(_),
             Some(CameraLink::Located {
                 camera: located_by,
                 camera_from_part,
+                intrinsics,
                 rest,
             }),
         ) if located_by == camera => Some(
             through_camera(
-                base_from_camera,
-                tables,
+                shared,
                 None,
                 camera_from_part,
+                intrinsics.as_deref(),
                 rest.as_deref(),
                 rng,
             )
-            .0,
+            .poses,
         ),
         (
             Representation::Particles(p),
@@ -453,13 +598,17 @@ pub fn jointly_with_camera(
                 camera: drawn_by,
                 base_from_camera: own,
                 tables: own_tables,
+                intrinsics: own_intrinsics,
             }),
         ) if drawn_by == camera && own.len() == p.len() => Some(reanchored(
             p,
-            own,
-            own_tables.as_deref(),
-            base_from_camera,
-            tables,
+            Shared {
+                base_from_camera: own,
+                tables: own_tables.as_deref(),
+                intrinsics: own_intrinsics.as_deref(),
+            }
+            .checked(),
+            shared,
             rng,
         )),
         _ => None,
@@ -725,14 +874,15 @@ mod tests {
         };
         // Drawn together: the truth the later draws must keep.
         let cameras = camera.sample(n, &mut rng).poses().to_vec();
-        let (a, tables) = through_camera(
-            &cameras,
-            None,
+        let drawn = through_camera(
+            Shared::cameras(&cameras),
             Some(&table),
             &seen_a,
+            None,
             Some(&rest_a),
             &mut rng,
         );
+        let (a, tables) = (drawn.poses, drawn.tables);
         let tables = tables.expect("drawn on the whole table");
         assert_eq!(tables.len(), n);
         let heights: Vec<f64> = a.iter().map(|p| p.translation.z).collect();
@@ -741,14 +891,18 @@ mod tests {
             "{} against {sigma_a}",
             z_sd(&heights)
         );
-        let (b, _) = through_camera(
-            &cameras,
-            Some(&tables),
+        let b = through_camera(
+            Shared {
+                tables: Some(&tables),
+                ..Shared::cameras(&cameras)
+            },
             None,
             &seen_b,
+            None,
             Some(&rest_b),
             &mut rng,
-        );
+        )
+        .poses;
         let together = relative(&a, &b);
         assert!((together / 60e-6 - 1.0).abs() < 0.1, "{together}");
         let held = |tables: Option<Vec<TableDraw>>| PartBelief {
@@ -756,6 +910,7 @@ mod tests {
                 camera: "camera".into(),
                 base_from_camera: cameras.clone(),
                 tables,
+                intrinsics: None,
             }),
             ..PartBelief::new(
                 Frame::Base,
@@ -765,20 +920,15 @@ mod tests {
         // Later, with new draws of the camera and the table.
         let again = camera.sample(n, &mut rng).poses().to_vec();
         let new_tables = table_draws(Some(&table), n, &mut rng).expect("stated");
-        let b2 = through_camera(
-            &again,
-            Some(&new_tables),
-            None,
-            &seen_b,
-            Some(&rest_b),
-            &mut rng,
-        )
-        .0;
+        let again_shared = Shared {
+            tables: Some(&new_tables),
+            ..Shared::cameras(&again)
+        };
+        let b2 = through_camera(again_shared, None, &seen_b, None, Some(&rest_b), &mut rng).poses;
         let kept = jointly_with_camera(
             &held(Some(tables.clone())),
             "camera",
-            &again,
-            Some(&new_tables),
+            again_shared,
             &mut rng,
         )
         .expect("drawn through the camera");
@@ -788,7 +938,7 @@ mod tests {
             "{kept_sd} against {together}"
         );
         // Without the table draws the share is lost.
-        let lost = jointly_with_camera(&held(None), "camera", &again, Some(&new_tables), &mut rng)
+        let lost = jointly_with_camera(&held(None), "camera", again_shared, &mut rng)
             .expect("drawn through the camera");
         let lost_sd = relative(&lost, &b2);
         assert!(lost_sd > 2.0 * together, "{lost_sd} against {together}");

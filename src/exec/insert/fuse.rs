@@ -29,7 +29,10 @@
 
 use crate::belief::{Particles, left_perturbation, left_perturbed};
 use crate::exec::store::{CameraLink, Frame, PartBelief, Representation};
-use crate::exec::{Context, ExecError, Stop, store::jointly_with_camera};
+use crate::exec::{
+    Context, ExecError, Stop,
+    store::{Shared, jointly_with_camera},
+};
 use nalgebra::{DMatrix, DVector, Isometry3, Point3, Vector3};
 use rand::RngExt;
 use rand_distr::StandardNormal;
@@ -110,16 +113,18 @@ pub(super) fn fuse(
     // The held belief's own shared errors, index-aligned with its particles
     // (as_particles keeps particles as they are).
     let held = ctx.store.get(moving).cloned().unwrap_or(held);
-    let (cameras, tables) = match &held.link {
+    let (cameras, tables, intrinsics) = match &held.link {
         Some(CameraLink::Drawn {
             camera,
             base_from_camera,
             tables,
+            intrinsics,
         }) if base_from_camera.len() == n => (
             Some((camera.clone(), base_from_camera.clone())),
             tables.clone().filter(|t| t.len() == n),
+            intrinsics.clone().filter(|z| z.len() == n),
         ),
-        _ => (None, None),
+        _ => (None, None, None),
     };
     let errors = match &held.robot {
         Some(errors) if errors.len() == n => errors.clone(),
@@ -129,8 +134,11 @@ pub(super) fn fuse(
         Some((camera, draws)) if !ctx.config.independent => jointly_with_camera(
             &target_belief,
             camera,
-            draws,
-            tables.as_deref(),
+            Shared {
+                base_from_camera: draws,
+                tables: tables.as_deref(),
+                intrinsics: intrinsics.as_deref(),
+            },
             &mut ctx.rng,
         ),
         _ => None,
@@ -170,6 +178,7 @@ pub(super) fn fuse(
                     camera: camera.clone(),
                     base_from_camera: draws.clone(),
                     tables: tables.clone(),
+                    intrinsics: intrinsics.clone(),
                 }),
                 _ => None,
             },

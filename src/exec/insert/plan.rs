@@ -172,8 +172,7 @@ fn relative_draws(
         (Some(held_camera), Some(target)) if !ctx.config.independent => jointly_with_camera(
             target,
             &held_camera.camera,
-            &held_camera.base_from_camera,
-            held_camera.tables.as_deref(),
+            held_camera.shared(),
             &mut ctx.rng,
         )
         .map(|draws| (held_camera.camera.clone(), draws)),
@@ -182,7 +181,12 @@ fn relative_draws(
     let targets: Vec<Isometry3<f64>> = match joint {
         Some((camera, draws)) => {
             out.log.approximations.push(format!(
-                "{moving_name} and {target_name}: drawn jointly through `{camera}`, whose pose error they share{}",
+                "{moving_name} and {target_name}: drawn jointly through `{camera}`, whose pose error they share{}{}",
+                if cameras.as_ref().is_some_and(|c| c.intrinsics.is_some()) {
+                    " and its calibration's"
+                } else {
+                    ""
+                },
                 if cameras.as_ref().is_some_and(|c| c.tables.is_some()) {
                     ", and the table's error the held part was grasped with"
                 } else {
