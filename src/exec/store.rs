@@ -592,25 +592,14 @@ pub fn jointly_with_camera(
             )
             .poses,
         ),
-        (
-            Representation::Particles(p),
-            Some(CameraLink::Drawn {
-                camera: drawn_by,
-                base_from_camera: own,
-                tables: own_tables,
-                intrinsics: own_intrinsics,
-            }),
-        ) if drawn_by == camera && own.len() == p.len() => Some(reanchored(
-            p,
-            Shared {
-                base_from_camera: own,
-                tables: own_tables.as_deref(),
-                intrinsics: own_intrinsics.as_deref(),
+        (Representation::Particles(p), Some(link)) => match link.drawn() {
+            Some((drawn_by, own))
+                if drawn_by == camera && own.base_from_camera.len() == p.len() =>
+            {
+                Some(reanchored(p, own.checked(), shared, rng))
             }
-            .checked(),
-            shared,
-            rng,
-        )),
+            _ => None,
+        },
         _ => None,
     }
 }
