@@ -327,33 +327,46 @@ pub struct GripperDescription {
     pub squeeze_slip_sigma_m: f64,
 }
 
-/// The sim cell's lean after a squeeze, over 30 seeds of each task (the
-/// part's lean towards the gripper's +x, mrad, mean ± sd within a side;
-/// before the squeeze the leans spread 0.18–0.39):
+/// The sim cell's lean after a squeeze. Each squeeze ends in one of two
+/// tight states, by the side of the jaws' centre the part stood on before
+/// it (along the gripper's x; the pad on that side pushes it first): the
+/// truth against the belief's mean in the gripper frame, the lean as the
+/// turn about the gripper's y (mrad; positive tips the part's top towards
+/// −x) and the offset across the jaws (µm), mean ± sd within a side
+/// (seeds 0–99 of `hexagon`, 0–59 of `stack`, `single_pin` and `place`;
+/// before the squeeze the leans spread 0.18–0.39 mrad):
 ///
-/// | part | pushed from +x | from −x |
+/// | part | stood at −x | stood at +x |
 /// |---|---|---|
-/// | `stack`'s 60 mm boxes | +1.15 ± 0.05 | −0.84 ± 0.11 |
-/// | `hexagon`'s prism (60 mm) | +1.99 ± 0.18 | −0.82 ± 0.13 |
-/// | `single_pin`'s 110 mm box | +0.68 ± 0.13 | +0.61 ± 0.44 |
-/// | `place`'s peg | +1.02 ± 0.29 | +0.76 ± 0.52 |
+/// | `hexagon`'s prism (60 mm) | +0.83 ± 0.15 mrad, −15 ± 18 µm | −2.02 ± 0.13 mrad, +27 ± 15 µm |
+/// | `stack`'s 60 mm boxes (middle, top) | +0.87, +0.83 ± 0.12 mrad, −4 ± 1, −5 ± 7 µm | −1.15 ± 0.05 mrad, +22.5 ± 0.7, +22 ± 1 µm |
+/// | `single_pin`'s 110 mm box | −0.65 ± 0.44 mrad, +3 ± 18 µm | −0.72 ± 0.16 mrad, +14 ± 18 µm |
+/// | `place`'s peg (the same box) | −0.56 ± 0.40 mrad, +2 ± 20 µm | −0.72 ± 0.16 mrad, +11 ± 19 µm |
+///
+/// The turn about the gripper's z spreads by side too: 0.11–0.20 mrad
+/// from +x, 0.34–0.48 from −x. A regrasp after `place` starts from the
+/// centre and ends in the second state: the prism at −1.97 ± 0.56 mrad
+/// (100 seeds of `place_mesh`), the peg at −0.75 ± 0.56. `python3
+/// scripts/squeeze_sides.py DIR` gives these from the traces
+/// `honesty.py --keep DIR` leaves.
 ///
 /// Over the 100 steps the grip settles, the hand sinks on its stiff z by
 /// the part's weight (31.7 µm for the stack's 160 g boxes at 50 kN/m): the
-/// weight moves from the table to the pads, and the part ends at one of
-/// two leans, by which pad pushed it first (the same to 0.1 mrad after 300
-/// steps). Its size is the contacts' give: with `[sim] contact_hz` at 400
+/// weight moves from the table to the pads, and the part ends in its
+/// state (the same to 0.1 mrad after 300 steps). Its size is the
+/// contacts' give: with `[sim] contact_hz` at 400
 /// the stack's boxes lean 5.2 mrad (3 seeds); at 1 500 (12 substeps) the
-/// boxes +0.20 ± 0.07 or −0.14 ± 0.03 (20 seeds of `stack`) and the prism
-/// +0.37 ± 0.14 or −0.19 ± 0.05 (12 of `hexagon`); with only the contacts
-/// between moving bodies (the pads') at 1 500, the boxes +0.30 or −0.20,
-/// `single_pin`'s +0.51 or −0.33, the prism +0.77 or −0.36 (20–40 seeds).
+/// boxes −0.20 ± 0.07 or +0.14 ± 0.03 (20 seeds of `stack`) and the prism
+/// −0.37 ± 0.14 or +0.19 ± 0.05 (12 of `hexagon`); with only the contacts
+/// between moving bodies (the pads') at 1 500, the boxes −0.30 or +0.20,
+/// `single_pin`'s −0.51 or +0.33, the prism −0.77 or +0.36 (20–40 seeds).
 /// Stiffer, every part leans less, but the prism still about twice as
 /// much as the boxes, by side as before: the softness sets the scale, not
 /// what differs between parts.
-/// It depends on the part in a way no model here has, so the belief takes
-/// a zero-mean lean the same for every part; 1 mrad is about the four
-/// parts' pooled RMS (1.10; 1.03, 1.53, 0.72, 0.96 each).
+/// The states depend on the part in a way no model here has, so the
+/// belief takes a zero-mean lean the same for every part; 1 mrad is about
+/// the parts' pooled RMS (1.53 the prism, 1.03 the stack's boxes, 0.76 and
+/// 0.72 the tall box in `single_pin` and `place`).
 fn default_squeeze_lean_sigma() -> f64 {
     1.0e-3
 }
