@@ -8,7 +8,8 @@ Runs `sigmatask run TASK --seed S --json` for seeds 0..N-1 (or S..S+N-1
 with `--first S`; two at a time)
 (`--keep DIR` leaves the traces in DIR; `--from DIR` reads the traces a
 run with `--keep` left there instead of running) and prints, per step and part, the mean NEES of the truth under the belief
-with its degrees of freedom and the share inside the 95 % region; for each
+with its degrees of freedom, the share inside the 95 % region and the worst run
+(its seed, and the mean of the others: one slipped grip can carry a mean); for each
 insertion the offset belief's NEES (2 dof), the second pin's misalignment
 across the line of the pins (1 dof, the turn ψ as an offset), the search
 time, the predicted time and the lower bound; for each relative belief an
@@ -183,18 +184,19 @@ def main():
     axes = {}
     relative_axes = {}
     for t in traces:
+        seed = t.get("seed")
         for step in t["steps"]:
             key = f"{step['index']:2} {step.get('label') or step['verb']}"
             for part, record in step["parts"].items():
                 if record.get("nees") is not None:
-                    nees.setdefault((key, part, record["nees_dof"]), []).append(record["nees"])
+                    nees.setdefault((key, part, record["nees_dof"]), []).append((record["nees"], seed))
                 z2 = axis_z2(record) if args.axes else None
                 if z2 is not None:
                     axes.setdefault((key, part), []).append(z2)
             for record in step.get("relative", []):
                 name = f"{record['part']} in {record['relative_to']}"
                 if record.get("nees") is not None:
-                    nees.setdefault((key, name, record["nees_dof"]), []).append(record["nees"])
+                    nees.setdefault((key, name, record["nees_dof"]), []).append((record["nees"], seed))
                 z2 = relative_axis_z2(record) if args.axes else None
                 if z2 is not None:
                     relative_axes.setdefault((key, name), []).append(z2)
@@ -202,20 +204,27 @@ def main():
             if d.get("kind") != "insert":
                 continue
             if d.get("true_offset_nees") is not None:
-                nees.setdefault((key, "offset", 2), []).append(d["true_offset_nees"])
+                nees.setdefault((key, "offset", 2), []).append((d["true_offset_nees"], seed))
             second = d.get("second_pin") or {}
             if second.get("true_misalignment_m"):
                 across = second["true_misalignment_m"][0] - second["misalignment_mean_m"][0]
                 nees.setdefault((key, "second pin across", 1), []).append(
-                    (across / second["misalignment_sigma_m"]) ** 2
+                    ((across / second["misalignment_sigma_m"]) ** 2, seed)
                 )
             for name in ("search_time_s", "predicted_expected_time_s", "lower_bound_offset_s"):
                 if d.get(name) is not None:
                     figures.setdefault((key, name), []).append(d[name])
-    for (key, part, dof), values in sorted(nees.items()):
+    for (key, part, dof), pairs in sorted(nees.items()):
+        values = [v for v, _ in pairs]
         mean = sum(values) / len(values)
         inside = sum(1 for v in values if v <= Q95[dof]) / len(values)
-        print(f"{key:28} {part:18} n={len(values):4}  NEES {mean:6.2f} / {dof}  inside 95 %: {inside * 100:5.1f} %")
+        worst, worst_seed = max(pairs, key=lambda p: p[0])
+        # The mean without the worst run: how much one run moves it.
+        rest = (sum(values) - worst) / (len(values) - 1) if len(values) > 1 else mean
+        print(
+            f"{key:28} {part:18} n={len(values):4}  NEES {mean:6.2f} / {dof}  inside 95 %: {inside * 100:5.1f} %"
+            f"  worst {worst:7.1f} (seed {worst_seed}; the rest {rest:.2f})"
+        )
     for (key, name), values in sorted(figures.items()):
         print(f"{key:28} {name:28} mean {sum(values) / len(values):.3f} over {len(values)}")
     if axes:
