@@ -54,11 +54,34 @@ def spread(values, scale):
     return f"{statistics.mean(values) * scale:+7.2f} ± {statistics.stdev(values) * scale:5.2f}"
 
 
+def held_rows(trace, name):
+    """((task, step, part, side), (lean, across, turn)) for every part a
+    step of `trace` leaves held with a truth: a grasp's split by the side
+    the part stood on before it, a place's regrasp as `regrasp`."""
+    previous = {}
+    for step in trace["steps"]:
+        for part, record in step["parts"].items():
+            held = record.get("frame") == "gripper" and record.get("truth")
+            before = previous.get(part)
+            grasp = step.get("details", {}).get("grasp")
+            if held and step["verb"] == "grasp" and grasp and before and before.get("truth"):
+                side = "−x" if side_before(before, grasp) < 0 else "+x"
+            elif held and step["verb"] == "place":
+                side = "regrasp"
+            else:
+                side = None
+            if side:
+                label = f"{step['index']} {step.get('label') or step['verb']}"
+                yield (name, label, part, side), gripper_errors(record)
+            previous[part] = record
+
+
 def main():
     if len(sys.argv) < 2:
         sys.exit(__doc__)
     table = {}
     for folder in sys.argv[1:]:
+        name = os.path.basename(os.path.normpath(folder))
         for path in sorted(glob.glob(os.path.join(folder, "*.json"))):
             try:
                 with open(path, encoding="utf-8") as f:
@@ -66,23 +89,8 @@ def main():
             except (OSError, ValueError):
                 print(f"skipped {path}: not a trace", file=sys.stderr)
                 continue
-            previous = {}
-            name = os.path.basename(os.path.normpath(folder))
-            for step in trace["steps"]:
-                for part, record in step["parts"].items():
-                    held = record.get("frame") == "gripper" and record.get("truth")
-                    before = previous.get(part)
-                    grasp = step.get("details", {}).get("grasp")
-                    if held and step["verb"] == "grasp" and grasp and before and before.get("truth"):
-                        side = "−x" if side_before(before, grasp) < 0 else "+x"
-                    elif held and step["verb"] == "place":
-                        side = "regrasp"
-                    else:
-                        side = None
-                    if side:
-                        key = (name, f"{step['index']} {step.get('label') or step['verb']}", part, side)
-                        table.setdefault(key, []).append(gripper_errors(record))
-                    previous[part] = record
+            for key, errors in held_rows(trace, name):
+                table.setdefault(key, []).append(errors)
     if not table:
         sys.exit("no held part with a truth in these traces")
     print(f"{'task':12} {'step':12} {'part':6} {'side':8} {'n':>4}  {'lean about y (mrad)':>19}  {'across x (µm)':>17}  {'turn about z (mrad)':>19}")
