@@ -59,3 +59,26 @@ class Client:
             self.sock.close()
         except OSError:
             pass
+
+
+def script(name):
+    """The module `scripts/NAME.py` of the repository, imported."""
+    import importlib
+    import sys
+    from pathlib import Path
+
+    folder = str(Path(__file__).resolve().parents[2] / "scripts")
+    sys.path.insert(0, folder)
+    try:
+        return importlib.import_module(name)
+    finally:
+        sys.path.remove(folder)
+
+
+def quaternion(axis, angle):
+    """The unit quaternion (w, x, y, z) of a turn by `angle` about `axis`."""
+    import math
+
+    n = math.sqrt(sum(a * a for a in axis))
+    s = math.sin(angle / 2) / n
+    return [math.cos(angle / 2), axis[0] * s, axis[1] * s, axis[2] * s]

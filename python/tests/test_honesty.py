@@ -3,24 +3,12 @@ against its mean along the part's own axes, over the covariance's
 diagonal in the part's frame."""
 
 import math
-import sys
 import unittest
-from pathlib import Path
 
 from sigmatask_cell.protocol import quat_multiply as times
+from .helpers import quaternion, script
 
-SCRIPTS = Path(__file__).resolve().parents[2] / "scripts"
-sys.path.insert(0, str(SCRIPTS))
-try:
-    import honesty
-finally:
-    sys.path.pop(0)
-
-
-def quaternion(axis, angle):
-    n = math.sqrt(sum(a * a for a in axis))
-    s = math.sin(angle / 2) / n
-    return [math.cos(angle / 2), axis[0] * s, axis[1] * s, axis[2] * s]
+honesty = script("honesty")
 
 
 def diagonal(values):

@@ -1,15 +1,9 @@
 """scripts/peck_cost.py: the model's time for the pecks a trace took."""
 
-import sys
 import unittest
-from pathlib import Path
+from .helpers import script
 
-SCRIPTS = Path(__file__).resolve().parents[2] / "scripts"
-sys.path.insert(0, str(SCRIPTS))
-try:
-    import peck_cost
-finally:
-    sys.path.pop(0)
+peck_cost = script("peck_cost")
 
 
 def insert(points, found, search_time):

@@ -3,24 +3,12 @@ and turn in the gripper frame, split by the side it stood on before the
 squeeze."""
 
 import math
-import sys
 import unittest
-from pathlib import Path
 
 from sigmatask_cell.protocol import quat_multiply as times
+from .helpers import quaternion, script
 
-SCRIPTS = Path(__file__).resolve().parents[2] / "scripts"
-sys.path.insert(0, str(SCRIPTS))
-try:
-    import squeeze_sides
-finally:
-    sys.path.pop(0)
-
-
-def quaternion(axis, angle):
-    n = math.sqrt(sum(a * a for a in axis))
-    s = math.sin(angle / 2) / n
-    return [math.cos(angle / 2), axis[0] * s, axis[1] * s, axis[2] * s]
+squeeze_sides = script("squeeze_sides")
 
 
 # A grasp from above, turned a quarter about the vertical: the gripper's x
